@@ -1,7 +1,9 @@
-"""The scheduler: runs a checked graph frame-synchronously, single-threaded, in topological order.
+"""The scheduler: runs a checked graph frame-synchronously, in topological order.
 
 Each step reads a batch of up to ``batch`` frames from the sources and hands
-every block that batch once.  At the end of input it feeds zero frames until the
+every block that batch once.  File runs spread the blocks over worker threads,
+pipelined over batches (each block still sees its batches in order, one call at a
+time, so results do not depend on the thread count); live runs use one thread.  At the end of input it feeds zero frames until the
 longest processing delay has drained, so sinks can write every input sample, and
 then stops every block.  Ctrl-C finishes the current batch and stops the same way,
 so every output file is complete and valid.
@@ -10,6 +12,7 @@ so every output file is complete and valid.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 import threading
@@ -56,6 +59,9 @@ class RunResult:
         Input duration and the run's wall-clock time (after every block started).
     setup_seconds : float
         Time the blocks' ``start`` took (tables, files), not counted in the real-time factor.
+    threads : int
+        Worker threads the blocks ran on.  With one, ``profile`` holds wall-clock seconds; with more,
+        CPU seconds of each block's calls (wall time would count the waits for the other threads).
     profile : dict of str to BlockProfile
         Time per block; ``"(scheduler)"`` holds the scheduler's own time.
     interrupted : bool
@@ -74,6 +80,7 @@ class RunResult:
     live: dict | None = None
     sample_rate: float | None = None
     setup_seconds: float = 0.0
+    threads: int = 1
 
     @property
     def real_time_factor(self) -> float:
@@ -93,6 +100,9 @@ class RunResult:
                     f"{self.real_time_factor:>8.4f}")
         rows.append(f"{self.audio_seconds:.2f} s of audio in {self.wall_seconds:.2f} s: real-time factor "
                     f"{self.real_time_factor:.4f} (start-up {self.setup_seconds:.2f} s not counted)")
+        if self.threads > 1:
+            rows.append(f"blocks ran on {self.threads} threads, pipelined over batches: block times are CPU "
+                        f"seconds ({total:.2f} s in all), the total is wall-clock time")
         return "\n".join(rows)
 
 
@@ -107,6 +117,7 @@ class RunOptions:
     stream: Any = None
     live_report_every: float = 2.0
     max_frames: int | None = None
+    threads: int | None = None  # worker threads for file runs; None: one per core, at most 4
 
 
 class Scheduler:
@@ -132,6 +143,12 @@ class Scheduler:
         if not self.sources:
             raise RunError("the graph has no source block (a block without inputs, such as io.FileSource)")
         self.live = any(getattr(checked.blocks[s], "live", False) for s in self.sources)
+        threads = self.opt.threads if self.opt.threads is not None else min(os.cpu_count() or 1, 4)
+        if threads < 1:
+            raise RunError(f"threads must be at least 1, got {threads}")
+        # Live runs stay sequential: each hop goes through the whole graph before the next is read,
+        # which keeps latency at one hop and the per-hop report meaningful.
+        self.threads = 1 if self.live else threads
         first = checked.out_specs[self.sources[0]]
         meta = next(iter(first.values())).meta
         self.hop = meta.hop or 1
@@ -194,6 +211,9 @@ class Scheduler:
             old_handler = signal.signal(signal.SIGINT, self._on_sigint)
         t_setup = time.perf_counter()
         t_start = t_setup
+        cpu_start = time.thread_time()
+        self._drain = self.drain_frames
+        self._frames_read = 0
         try:
             for b in g.order:
                 block = g.blocks[b]
@@ -209,45 +229,12 @@ class Scheduler:
                     raise RunError(f"block {b!r} ({block.type_name}) could not start: {exc}") from None
                 started.append(b)
             t_start = time.perf_counter()
+            cpu_start = time.thread_time()
             result.setup_seconds = t_start - t_setup
-            drain = self.drain_frames
-            while True:
-                if self._interrupt or (opt.max_frames is not None and self.clock.frames >= opt.max_frames):
-                    # Stop reading, but drain the processing delay so outputs hold every sample read.
-                    self.clock.finished_input = True
-                want = batch if opt.max_frames is None else max(1, min(batch, opt.max_frames - self.clock.frames))
-                outputs: dict[str, dict[str, np.ndarray]] = {}
-                t_wait = time.perf_counter()
-                n = None if self.clock.finished_input else self._read_sources(want, outputs, profile)
-                t_ready = time.perf_counter()
-                if n is None:
-                    self.clock.finished_input = True
-                    if drain <= 0:
-                        break
-                    n = min(batch, drain)
-                    drain -= n
-                    for s in self.sources:
-                        outputs[s] = {p: np.zeros((n, *spec.shape), spec.dtype)
-                                      for p, spec in g.out_specs[s].items()}
-                for b in self.workers:
-                    block = g.blocks[b]
-                    args = {port: outputs[src][sport] for port, src, sport in self._wiring[b]}
-                    t0 = time.perf_counter()
-                    try:
-                        got = block.process(**args)
-                    except (BlockError, ValueError, FloatingPointError, OSError) as exc:
-                        raise RunError(f"block {b!r} ({block.type_name}) failed at frame {self.clock.frames}: "
-                                       f"{exc}") from exc
-                    prof = profile[b]
-                    prof.seconds += time.perf_counter() - t0
-                    prof.calls += 1
-                    outputs[b] = self._checked_outputs(b, got, n)
-                for tap, (b, port) in self._taps.items():
-                    tapped[tap].append(np.array(outputs[b][port]))
-                self.clock.frames += n
-                if monitor is not None and not self.clock.finished_input:
-                    monitor.hop_done(n, time.perf_counter() - t_ready, t_ready - t_wait, self._reporters())
-                progress.update(self.clock.frames, time.perf_counter() - t_start)
+            if self.threads > 1:
+                self._loop_pipelined(batch, profile, tapped, progress, t_start)
+            else:
+                self._loop_sequential(batch, profile, tapped, progress, monitor, t_start)
             result.interrupted = self._interrupt
         except KeyboardInterrupt:
             result.interrupted = True
@@ -266,13 +253,175 @@ class Scheduler:
             result.input_samples = self.clock.input_samples
             result.audio_seconds = self.clock.input_samples / self.sample_rate if self.sample_rate else 0.0
             result.taps = {t: np.concatenate(v, axis=0) if v else np.zeros((0,)) for t, v in tapped.items()}
-            loop = result.wall_seconds - sum(p.seconds for p in profile.values())
+            if self.threads > 1:
+                # Blocks were timed in CPU seconds of their worker thread; the scheduler's own share is
+                # the CPU the main thread spent outside the sources (reading is timed per source).
+                loop = time.thread_time() - cpu_start - sum(profile[s].seconds for s in self.sources)
+            else:
+                loop = result.wall_seconds - sum(p.seconds for p in profile.values())
+            result.threads = self.threads
             result.profile = {**profile, "(scheduler)": BlockProfile(max(loop, 0.0), self.clock.frames and 1)}
             if monitor is not None:
                 result.live = monitor.final(self._reporters())
             if errors:
                 print("flowears: " + "\n".join(errors), file=sys.stderr)
         return result
+
+    def _next_batch(self, batch: int, profile: dict) -> tuple[int, dict[str, dict[str, np.ndarray]]] | None:
+        """Read the sources' next batch, or the zero frames of the drain; None when the run is over."""
+        opt = self.opt
+        if self._interrupt or (opt.max_frames is not None and self._frames_read >= opt.max_frames):
+            # Stop reading, but drain the processing delay so outputs hold every sample read.
+            self.clock.finished_input = True
+        want = batch if opt.max_frames is None else max(1, min(batch, opt.max_frames - self._frames_read))
+        outputs: dict[str, dict[str, np.ndarray]] = {}
+        n = None if self.clock.finished_input else self._read_sources(want, outputs, profile)
+        if n is None:
+            self.clock.finished_input = True
+            if self._drain <= 0:
+                return None
+            n = min(batch, self._drain)
+            self._drain -= n
+            for s in self.sources:
+                outputs[s] = {p: np.zeros((n, *spec.shape), spec.dtype)
+                              for p, spec in self.g.out_specs[s].items()}
+        self._frames_read += n
+        return n, outputs
+
+    def _call(self, b: str, outputs: dict[str, dict[str, np.ndarray]], n: int, frame: int,
+              prof: BlockProfile, clock=time.perf_counter) -> None:
+        """Run block ``b`` on one batch (its inputs from ``outputs``), check and store what it returns."""
+        block = self.g.blocks[b]
+        args = {port: outputs[src][sport] for port, src, sport in self._wiring[b]}
+        t0 = clock()
+        try:
+            got = block.process(**args)
+        except (BlockError, ValueError, FloatingPointError, OSError) as exc:
+            raise RunError(f"block {b!r} ({block.type_name}) failed at frame {frame}: {exc}") from exc
+        prof.seconds += clock() - t0
+        prof.calls += 1
+        outputs[b] = self._checked_outputs(b, got, n)
+
+    def _loop_sequential(self, batch: int, profile: dict, tapped: dict, progress: Progress,
+                         monitor: LiveMonitor | None, t_start: float) -> None:
+        """Every block in topological order on one batch, then the next batch (live runs, ``threads=1``)."""
+        while True:
+            t_wait = time.perf_counter()
+            got = self._next_batch(batch, profile)
+            t_ready = time.perf_counter()
+            if got is None:
+                return
+            n, outputs = got
+            for b in self.workers:
+                self._call(b, outputs, n, self.clock.frames, profile[b])
+            for tap, (b, port) in self._taps.items():
+                tapped[tap].append(np.array(outputs[b][port]))
+            self.clock.frames += n
+            if monitor is not None and not self.clock.finished_input:
+                monitor.hop_done(n, time.perf_counter() - t_ready, t_ready - t_wait, self._reporters())
+            progress.update(self.clock.frames, time.perf_counter() - t_start)
+
+    def _loop_pipelined(self, batch: int, profile: dict, tapped: dict, progress: Progress,
+                        t_start: float) -> None:
+        """Blocks on ``threads`` worker threads, pipelined over batches.
+
+        Block ``b`` takes batch ``k`` once every block feeding it has finished batch ``k`` and ``b``
+        itself has finished batch ``k - 1``: each block still sees its batches in order, one call at
+        a time, so the results are those of the sequential loop, bit for bit.  Different blocks work
+        on different batches at once; numpy releases the interpreter lock in its array loops, FFTs
+        and linear algebra, which is where the graph spends its time.  The main thread reads the
+        sources, keeping at most ``2 * threads`` batches in flight.
+        """
+        order = self.workers
+        upstream = {b: sorted({src for _, src, _ in self._wiring[b] if src in order}, key=order.index)
+                    for b in order}
+        done = {b: 0 for b in order}          # batches each block has finished
+        busy: set[str] = set()
+        batches: dict[int, tuple[int, int, dict]] = {}  # k -> (frames, first frame, outputs)
+        state = {"read": 0, "finished": 0, "error": None, "stop": False}
+        lock = threading.Condition()
+        in_flight = 2 * self.threads
+
+        def next_task() -> tuple[str, int] | None:
+            # Oldest batch first, then topological order: keeps memory bounded and sinks current.
+            for b in order:
+                k = done[b]
+                if b in busy or k >= state["read"]:
+                    continue
+                if all(done[u] > k for u in upstream[b]):
+                    return b, k
+            return None
+
+        def work() -> None:
+            with lock:
+                while True:
+                    task = None if state["stop"] else next_task()
+                    if task is None:
+                        if state["stop"]:
+                            return
+                        lock.wait()
+                        continue
+                    b, k = task
+                    busy.add(b)
+                    n, first, outputs = batches[k]
+                    lock.release()
+                    try:
+                        self._call(b, outputs, n, first, profile[b], clock=time.thread_time)
+                        failed = None
+                    except BaseException as exc:  # handed to the main thread, which raises it
+                        failed = exc
+                    finally:
+                        lock.acquire()
+                    busy.discard(b)
+                    if failed is not None:
+                        if state["error"] is None:
+                            state["error"] = failed
+                        state["stop"] = True
+                    else:
+                        done[b] = k + 1
+                    lock.notify_all()
+
+        threads = [threading.Thread(target=work, name=f"flowears-worker-{i}", daemon=True)
+                   for i in range(self.threads)]
+        for t in threads:
+            t.start()
+        try:
+            exhausted = False
+            while True:
+                with lock:
+                    # Retire finished batches in order: taps, frame count, progress.
+                    while state["finished"] < state["read"] and all(
+                            done[b] > state["finished"] for b in order):
+                        k = state["finished"]
+                        n, _, outputs = batches.pop(k)
+                        for tap, (b, port) in self._taps.items():
+                            tapped[tap].append(np.array(outputs[b][port]))
+                        self.clock.frames += n
+                        state["finished"] = k + 1
+                    if state["error"] is not None:
+                        break
+                    if exhausted and state["finished"] == state["read"]:
+                        break
+                    if exhausted or state["read"] - state["finished"] >= in_flight:
+                        lock.wait(0.1)  # a timeout, so that Ctrl-C is seen while waiting
+                        continue
+                progress.update(self.clock.frames, time.perf_counter() - t_start)
+                got = self._next_batch(batch, profile)
+                with lock:
+                    if got is None:
+                        exhausted = True
+                    else:
+                        batches[state["read"]] = (got[0], self._frames_read - got[0], got[1])
+                        state["read"] += 1
+                        lock.notify_all()
+        finally:
+            with lock:
+                state["stop"] = True
+                lock.notify_all()
+            for t in threads:
+                t.join()
+        if state["error"] is not None:
+            raise state["error"]
 
     def _reporters(self) -> list:
         """Blocks with a ``status()`` for the live report: sound-card sources and sinks."""
