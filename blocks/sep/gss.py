@@ -33,13 +33,14 @@ import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
 from flowears.block import Block, BlockError, RunContext, StreamMeta
-from flowears.blocks.sep.steering import Steering, array_from, check_stream, slot_changes
+from flowears.blocks.sep.steering import Steering, array_from, check_stream, slot_changes, slot_runs
 from flowears.params import Param
 from flowears.ports import In, Out, SourceSpectra, Spectra, Tracks
 
 # Floor of ||X||^2 / M in the decorrelation step: keeps silent bins finite without changing the
 # normalisation of any audible signal (16-bit quantisation noise alone gives ~1e-6 with N = 1024).
 _NORM_FLOOR = np.float32(1e-15)
+_CHUNK = 16  # frames whose steering vectors are computed at once (bounds the memory: 4 MB for 8 sources)
 
 
 def adapt_per_bin(w: np.ndarray, a: np.ndarray, x: np.ndarray, mu: float, j1_weight: float,
@@ -107,6 +108,7 @@ class GeometricSourceSeparation:
         self.w = np.zeros((self.s, self.m, self.k), np.complex64)
         self.ids = np.full(self.s, -1, np.int64)
         self.power = None   # running mean of ||X||^2 / M per bin, normalises the decorrelation step
+        self._work: dict[int, dict] = {}
 
     # ------------------------------------------------------------------ pieces
     def initial_rows(self, a: np.ndarray) -> np.ndarray:
@@ -121,7 +123,24 @@ class GeometricSourceSeparation:
         inv = np.linalg.inv(gram)                                     # (K, S', S')
         return np.ascontiguousarray(np.einsum("ksr,rmk->smk", inv, ac.conj()) / m, dtype=np.complex64)
 
-    def adapt(self, w: np.ndarray, a: np.ndarray, x: np.ndarray, power: np.ndarray | None = None) -> np.ndarray:
+    def _buffers(self, n: int) -> dict[str, np.ndarray]:
+        """Work arrays of :meth:`adapt` for ``n`` active sources, allocated once per ``n``."""
+        b = self._work.get(n)
+        if b is None:
+            m, k = self.m, self.k
+            b = self._work[n] = {
+                "wx": np.empty((n, m, k), np.complex64), "wa": np.empty((n, n, m, k), np.complex64),
+                "c": np.empty((n, n, k), np.complex64), "yy": np.empty((n, k), np.complex64),
+                "e": np.empty((n, k), np.complex64), "rest": np.empty((n, k), np.float32),
+                "total": np.empty(k, np.float32), "nrm": np.empty(k, np.float32),
+                # constants of the step for n sources (float32, as the arrays they scale)
+                "geo": np.float32(2 / self.m * min(self.mu, 0.5 / n)),
+                "shrink": np.float32(1 - self.regularization * self.mu)}
+        return b
+
+    def adapt(self, w: np.ndarray, a: np.ndarray, x: np.ndarray, power: np.ndarray | None = None,
+              xc: np.ndarray | None = None, ac: np.ndarray | None = None, out: np.ndarray | None = None
+              ) -> np.ndarray:
         """Separate one frame and take one gradient step (eqs 35-42).
 
         Parameters
@@ -135,6 +154,10 @@ class GeometricSourceSeparation:
         power : numpy.ndarray, optional
             ``(K,)`` microphone power ``||X||^2 / M`` that normalises the decorrelation step
             (default: this frame's).
+        xc, ac : numpy.ndarray, optional
+            ``conj(x)`` and ``conj(a)`` when the caller has them (computed here otherwise).
+        out : numpy.ndarray, optional
+            ``(S', K)`` complex64 array that receives the result.
 
         Returns
         -------
@@ -142,33 +165,48 @@ class GeometricSourceSeparation:
             ``(S', K)`` complex64 separated spectra ``Y = W X`` (before the step).
         """
         m, n = self.m, a.shape[0]
-        y = (w * x).sum(axis=1)                                        # eq 35, (S', K)
-        p = (y * np.conj(y)).real                                       # |Y|^2, (S', K)
-        total = p.sum(axis=0)
-        xc = np.conj(x)
+        b = self._buffers(n)
+        wx, yy = b["wx"], b["yy"]
+        xc = np.conj(x) if xc is None else xc
+        ac = np.conj(a) if ac is None else ac
+        np.multiply(w, x, out=wx)
+        y = np.sum(wx, axis=1, out=np.empty((n, self.k), np.complex64) if out is None else out)   # eq 35
+        np.multiply(y, np.conjugate(y, out=yy), out=yy)
+        p = yy.real                                                     # |Y|^2, (S', K)
+        total = np.sum(p, axis=0, out=b["total"])
         nx = (x * xc).real.sum(axis=0) * np.float32(1 / m) if power is None else power   # ||X||^2 / M
         # Eq 39 divides by ||Rxx||^2 = ||X||^4. In the normalised coordinates that is (||X||^2/M)^2; using
         # max(||X||^2/M, sum |Y|^2) instead is the same while the outputs carry no more power than a
         # microphone, and bounds the relative step by 4 mu j1_weight when they carry more (no divergence).
-        nrm = np.maximum(np.maximum(nx, total), _NORM_FLOOR).astype(np.float64)
-        scale = (4 / m * self.j1_weight * self.mu) / (nrm * nrm)       # float64: no underflow
+        nrm = np.maximum(np.maximum(nx, total, out=b["nrm"]), _NORM_FLOOR, out=b["nrm"]).astype(np.float64)
+        nrm *= nrm
+        scale = np.divide(4 / m * self.j1_weight * self.mu, nrm, out=nrm)   # float64: no underflow
         # Decorrelation (eqs 36, 40-42): (Ryy - diag Ryy) Y = Y * (sum of the other |Y_r|^2).
-        e = y * ((total - p) * scale.astype(np.float32))
+        rest = np.subtract(total, p, out=b["rest"])
+        rest *= scale.astype(np.float32)
+        e = np.multiply(y, rest, out=b["e"])
         # Geometric constraint (eq 37): (W A - I) A^H, normalised by M; computed before W changes.
-        c = (w[:, None, :, :] * a[None, :, :, :]).sum(axis=2)          # (S', S', K): (W A)[s, r]
-        for i in range(n):
-            c[i, i] -= 1
+        c = np.sum(np.multiply(w[:, None, :, :], a[None, :, :, :], out=b["wa"]), axis=2, out=b["c"])
+        c.reshape(n * n, self.k)[:: n + 1] -= 1                         # (W A)[s, r] - I
         # The geometric step contracts W A - I by (1 - 2 mu eig(A^H A)/M) and eig <= S': bounded for stability.
-        c *= np.float32(2 / m * min(self.mu, 0.5 / n))
-        ac = np.conj(a)
+        c *= b["geo"]
         # Update (eq 39): W <- (1 - lambda mu) W - mu (grad J1 + grad J2).
-        w *= np.float32(1 - self.regularization * self.mu)
-        w -= e[:, None, :] * xc
+        w *= b["shrink"]
+        w -= np.multiply(e[:, None, :], xc, out=wx)
         for r in range(n):
-            w -= c[:, r, None, :] * ac[r]
+            w -= np.multiply(c[:, r, None, :], ac[r], out=wx)
         return y
 
     # ------------------------------------------------------------------- frames
+    def _follow_power(self, nx: np.ndarray, new_part: np.ndarray) -> None:
+        """Running microphone power: ``a P + (1 - a) nx``, floored; ``new_part`` is ``(1 - a) nx``."""
+        if self.power is None:
+            self.power = nx.copy()
+        else:   # the floor also keeps it from turning subnormal
+            self.power *= self.norm_smoothing
+            self.power += new_part
+            np.maximum(self.power, _NORM_FLOOR, out=self.power)
+
     def step(self, x: np.ndarray, tracks: np.ndarray) -> np.ndarray:
         """One frame: follow the track slots, separate, adapt.
 
@@ -184,42 +222,55 @@ class GeometricSourceSeparation:
         numpy.ndarray
             ``(S, K)`` complex64 separated spectra in slot order; zeros for empty slots.
         """
-        # The running microphone power weighs loud frames more than quiet ones (noise, reverberation
-        # tails), as a covariance over time would; it runs whether or not sources are tracked.
-        nx = (x * np.conj(x)).real.sum(axis=0) * np.float32(1 / self.m)
-        if self.power is None:
-            self.power = nx
-        else:
-            self.power = np.maximum(self.norm_smoothing * self.power + (1 - self.norm_smoothing) * nx,
-                                    _NORM_FLOOR)   # the floor also keeps it from turning subnormal
-        ids = np.rint(tracks[:, 0]).astype(np.int64)
-        new, active = slot_changes(ids, self.ids)
-        if np.any(ids != self.ids):
-            self.w[~active] = 0
-        self.ids = ids
-        out = np.zeros((self.s, self.k), np.complex64)
-        act = np.flatnonzero(active)
-        if act.size == 0:
-            return out
-        a = self.steering.vectors(tracks[act, 1:4])
-        w = self.w[act]
-        fresh = new[act]
-        if fresh.any():
-            w[fresh] = self.initial_rows(a)[fresh]
-        y = self.adapt(w, a, x, self.power)
-        self.w[act] = w
-        out[act] = y
-        out[:, 0] = out[:, 0].real
-        if self.nyquist:
-            out[:, -1] = out[:, -1].real
-        return out
+        return self.process(x[None], tracks[None])[0]
 
     def process(self, spectra: np.ndarray, tracks: np.ndarray) -> np.ndarray:
-        """Frames ``(T, M, K)`` with tracks ``(T, S, 5)``: separated ``(T, S, K)`` complex64."""
-        out = np.zeros((spectra.shape[0], self.s, self.k), np.complex64)
+        """Frames ``(T, M, K)`` with tracks ``(T, S, 5)``: separated ``(T, S, K)`` complex64.
+
+        Frame by frame as :meth:`step` would, with what does not recurse done for the whole batch:
+        the microphone powers, ``conj(X)``, and the steering vectors (a track moves every frame).
+        Within a run of frames with the same slot ids, the active rows stay gathered.
+        """
+        t_total = spectra.shape[0]
+        out = np.zeros((t_total, self.s, self.k), np.complex64)
+        if t_total == 0:
+            return out
         x = np.asarray(spectra, np.complex64)
-        for t in range(x.shape[0]):
-            out[t] = self.step(x[t], tracks[t])
+        xc = np.conj(x)
+        # The running microphone power weighs loud frames more than quiet ones (noise, reverberation
+        # tails), as a covariance over time would; it runs whether or not sources are tracked.
+        nx = (x * xc).real.sum(axis=1) * np.float32(1 / self.m)           # (T, K)
+        new_part = (1 - self.norm_smoothing) * nx
+        ids = np.rint(tracks[:, :, 0]).astype(np.int64)
+        for t0, t1 in slot_runs(ids):
+            new, active = slot_changes(ids[t0], self.ids)
+            if np.any(ids[t0] != self.ids):
+                self.w[~active] = 0
+            self.ids = ids[t0]
+            act = np.flatnonzero(active)
+            if act.size == 0:
+                for t in range(t0, t1):
+                    self._follow_power(nx[t], new_part[t])
+                continue
+            n, fresh = act.size, new[act]
+            w = self.w[act]
+            for c0 in range(t0, t1, _CHUNK):
+                c1 = min(c0 + _CHUNK, t1)
+                a = self.steering.vectors(tracks[c0:c1, act, 1:4].reshape(-1, 3))
+                a = a.reshape(c1 - c0, n, self.m, self.k)
+                ac = np.conj(a)
+                y = np.empty((c1 - c0, n, self.k), np.complex64)
+                for i in range(c1 - c0):
+                    t = c0 + i
+                    self._follow_power(nx[t], new_part[t])
+                    if t == t0 and fresh.any():
+                        w[fresh] = self.initial_rows(a[0])[fresh]
+                    self.adapt(w, a[i], x[t], self.power, xc[t], ac[i], out=y[i])
+                out[c0:c1, act] = y
+            self.w[act] = w
+        out[:, :, 0] = out[:, :, 0].real
+        if self.nyquist:
+            out[:, :, -1] = out[:, :, -1].real
         return out
 
 

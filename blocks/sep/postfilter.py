@@ -27,7 +27,7 @@ import scipy.special
 from scipy.ndimage import convolve1d
 
 from flowears.block import Block, RunContext, StreamMeta
-from flowears.blocks.sep.steering import check_stream
+from flowears.blocks.sep.steering import check_stream, slot_runs
 from flowears.params import Param
 from flowears.ports import In, Out, Power, SourcePower, SourceSpectra, Tracks
 
@@ -139,6 +139,11 @@ class MultiSourcePostFilter:
         self.alpha_p_min = f32(alpha_p_min)
         self.half_e1 = HalfExp1()
         self.b_mcra = hann_weights(3)
+        # the recursions' weights, in float32 as the state they scale
+        a_s, a_p, a_d, delta = self.mcra
+        self._c_mcra = (1 - a_s, 1 - a_p, 1 - a_d, delta)
+        self._c_z = 1 - self.alpha_s
+        self._buf: dict[int, dict[str, np.ndarray]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -169,24 +174,118 @@ class MultiSourcePostFilter:
                 st[i, rows] = seed
         self.count[rows] = 0
 
-    def _mcra(self, st: np.ndarray, power: np.ndarray, count: np.ndarray) -> None:
-        """One MCRA step (Cohen & Berdugo 2002) on the gathered state ``st``; updates it in place."""
-        a_s, a_p, a_d, delta = self.mcra
+    def _work(self, n: int, frames: int) -> dict[str, np.ndarray]:
+        """Work arrays for ``n`` active slots and runs of up to ``frames`` frames (grown on demand)."""
+        b = self._buf.get(n)
+        if b is None or b["xi"].shape[0] < frames:
+            f32 = np.float32
+            t = max(frames, 64)
+            b = self._buf[n] = {name: np.empty((t, n, self.k), f32) for name in ("xi", "v", "lg", "xs")}
+            b.update({name: np.empty((n, self.k), f32) for name in ("t1", "t2", "t3", "lam", "inv", "gamma")})
+            b["above"] = np.empty((n, self.k), bool)
+        return b
+
+    def _mcra(self, st: np.ndarray, power: np.ndarray, smoothed: np.ndarray, restart: np.ndarray | None,
+              b: dict[str, np.ndarray]) -> None:
+        """One MCRA step (Cohen & Berdugo 2002) on the gathered state ``st``; updates it in place.
+
+        ``smoothed`` is ``power`` averaged over 3 bins; ``restart`` the slots whose minimum-search
+        window starts again this frame (None: none).
+        """
+        c_s, c_p, c_d, delta = self._c_mcra
+        t1, t2 = b["t1"], b["t2"]
         s = st[_S]
-        s += (1 - a_s) * (smooth(power, self.b_mcra) - s)           # S = a_s S + (1 - a_s) S_f
-        restart = count % self.window_frames == 0
-        if restart.any():  # a new minimum-search window: S_min from the last window, S_tmp restarts
+        s += np.multiply(np.subtract(smoothed, s, out=t1), c_s, out=t1)   # S = a_s S + (1 - a_s) S_f
+        if restart is not None:  # a new minimum-search window: S_min from the last window, S_tmp restarts
             r = restart[:, None]
             st[_SMIN] = np.where(r, np.minimum(st[_STMP], s), np.minimum(st[_SMIN], s))
             st[_STMP] = np.where(r, s, np.minimum(st[_STMP], s))
         else:
             np.minimum(st[_SMIN], s, out=st[_SMIN])
             np.minimum(st[_STMP], s, out=st[_STMP])
-        p = st[_PMCRA]
-        p += (1 - a_p) * ((s > delta * st[_SMIN]) - p)                # speech probability
+        p = st[_PMCRA]                                                  # speech probability
+        above = np.greater(s, np.multiply(st[_SMIN], delta, out=t1), out=b["above"])
+        p += np.multiply(np.subtract(above, p, out=t1), c_p, out=t1)
         np.maximum(p, _TINY, out=p)                                     # 0.2^n would turn subnormal
         lam = st[_LSTAT]                                                # smoothing a_d + (1 - a_d) p
-        lam += ((1 - a_d) * (1 - p)) * (power - lam)
+        np.multiply(np.subtract(1, p, out=t1), c_d, out=t1)
+        lam += np.multiply(t1, np.subtract(power, lam, out=t2), out=t1)
+
+    def _gain(self, xs: np.ndarray, xi: np.ndarray, v: np.ndarray, log_gh1: np.ndarray) -> np.ndarray:
+        """Speech presence and the OM-LSA gain from ``(..., K)`` arrays of any leading shape.
+
+        Cohen's OM-LSA with Valin's sigmoid ``1 / (1 + (theta / zeta)^2)``. The averages over bins
+        commute with the recursive time smoothing, so one smoothed ``xs`` serves all three.
+        """
+        t_l, t_g, t_f = self.theta2
+        zl, zg, zf = smooth(xs, self.h_local), smooth(xs, self.h_global), xs.mean(axis=-1)
+        inv_presence = (1 + t_l / np.maximum(zl * zl, _TINY)) * (1 + t_g / np.maximum(zg * zg, _TINY))
+        inv_presence *= (1 + t_f / np.maximum(zf * zf, _TINY))[..., None]
+        odds = np.minimum(inv_presence - 1, self.odds_max)            # q / (1 - q), q <= q_max
+        p = 1 / (1 + odds * (1 + xi) * np.exp(-v))
+        return np.exp(self.log_gmin + p * (log_gh1 - self.log_gmin))
+
+    def _run(self, y: np.ndarray, act: np.ndarray, z: np.ndarray, gain: np.ndarray) -> None:
+        """Frames ``y`` ``(L, S, K)`` during which the slots ``act`` hold the same sources.
+
+        Writes ``z`` and ``gain`` ``(L, S, K)`` of those slots. The recursions (MCRA, leakage,
+        decision-directed SNR, its time smoothing) go frame by frame; the powers before and, without
+        the reverberation term, the speech presence and gain after them take the whole run at once.
+        """
+        frames, n = y.shape[0], act.size
+        b = self._work(n, frames)
+        t1, t2, t3, lam, inv, gamma = (b[k] for k in ("t1", "t2", "t3", "lam", "inv", "gamma"))
+        yr = y[:, act]
+        # + 1e-30: every recursive power settles at or above it in silence, never subnormal (slow).
+        power = (yr * np.conj(yr)).real + _TINY
+        smoothed = smooth(power, self.b_mcra)
+        st = self.state[:, act]
+        count = self.count[act]
+        restart = (count + np.arange(frames)[:, None]) % self.window_frames == 0      # (L, S')
+        any_restart = restart.any(axis=1).tolist()
+        xi_all, v_all, lg_all, xs_all = b["xi"], b["v"], b["lg"], b["xs"]
+        reverb = self.reverb_level > 0
+        g_all = np.empty((frames, n, self.k), np.float32) if reverb else None
+        zs, r, sh1, xs = st[_Z], st[_R], st[_SH1], st[_XIS]
+        eta, c_z, a_pmin, a_zeta = self.eta, self._c_z, self.alpha_p_min, self.alpha_zeta
+        for i in range(frames):
+            pw = power[i]
+            self._mcra(st, pw, smoothed[i], restart[i] if any_restart[i] else None, b)
+            # Noise: stationary + leakage of the other sources (+ reverberation of the own past output).
+            zs += np.multiply(np.subtract(pw, zs, out=t1), c_z, out=t1)
+            np.multiply(np.subtract(zs.sum(axis=0), zs, out=t1), eta, out=t1)
+            np.add(st[_LSTAT], t1, out=lam)
+            if reverb:
+                lrev = st[_LREV]
+                lrev += (1 - self.reverb_decay) * (self.reverb_level * st[_POUT] - lrev)
+                lam += lrev
+            np.divide(1, np.maximum(lam, _TINY, out=t1), out=inv)
+            np.multiply(pw, inv, out=gamma)
+            # Decision-directed a-priori SNR; the new estimate weighs more at high SNR (ManyEars).
+            a_p = np.minimum(np.add(np.multiply(r, r, out=t1), a_pmin, out=t1), 1, out=t1)
+            prior = np.multiply(sh1, inv, out=t2)
+            np.maximum(np.subtract(gamma, 1, out=t3), 0, out=t3)
+            t3 -= prior
+            t3 *= a_p
+            xi = np.add(prior, t3, out=xi_all[i])
+            np.maximum(xi, _XI_MIN, out=xi)
+            np.divide(xi, np.add(1, xi, out=t1), out=r)
+            v = np.multiply(gamma, r, out=v_all[i])
+            np.log(r, out=t1)
+            t1 += self.half_e1(v)
+            log_gh1 = np.minimum(t1, 0, out=lg_all[i])                 # LSA gain under speech presence
+            np.multiply(np.exp(np.multiply(log_gh1, 2, out=t1), out=t1), pw, out=sh1)
+            xs += np.multiply(np.subtract(xi, xs, out=t1), a_zeta, out=t1)
+            if reverb:  # the gain feeds the next frame's reverberation estimate
+                g_all[i] = self._gain(xs, xi, v, log_gh1)
+                st[_POUT] = g_all[i] * g_all[i] * pw
+            else:
+                xs_all[i] = xs
+        self.state[:, act] = st
+        self.count[act] = count + frames
+        g = g_all if reverb else self._gain(xs_all[:frames], xi_all[:frames], v_all[:frames], lg_all[:frames])
+        z[:, act] = yr * g
+        gain[:, act] = g
 
     def step(self, y: np.ndarray, ids: np.ndarray, noise: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
@@ -207,78 +306,32 @@ class MultiSourcePostFilter:
         z, gain : numpy.ndarray
             ``(S, K)`` complex64 post-filtered spectra and ``(S, K)`` float32 gains.
         """
-        active = ids >= 0
-        new = active & (ids != self.ids)
-        self.ids = ids.copy()
-        # + 1e-30: every recursive power settles at or above it in silence, never subnormal (slow).
-        power = (y * np.conj(y)).real + _TINY
-        if new.any():
-            self._seed(np.flatnonzero(new), power, noise)
-        act = np.flatnonzero(active)
-        if act.size == 0:
-            return np.zeros((self.s, self.k), np.complex64), np.zeros((self.s, self.k), np.float32)
-        everyone = act.size == self.s
-        st = self.state if everyone else self.state[:, act]
-        pw = power if everyone else power[act]
-        count = self.count[act]
-        self._mcra(st, pw, count)
-        # Noise: stationary + leakage of the other sources (+ reverberation of the own past output).
-        zs = st[_Z]
-        zs += (1 - self.alpha_s) * (pw - zs)
-        lam = st[_LSTAT] + self.eta * (zs.sum(axis=0) - zs)
-        if self.reverb_level > 0:
-            lrev = st[_LREV]
-            lrev += (1 - self.reverb_decay) * (self.reverb_level * st[_POUT] - lrev)
-            lam += lrev
-        inv = 1 / np.maximum(lam, _TINY)
-        gamma = pw * inv
-        # Decision-directed a-priori SNR; the new estimate weighs more at high SNR (ManyEars).
-        r = st[_R]
-        a_p = np.minimum(r * r + self.alpha_p_min, 1)
-        prior = st[_SH1] * inv
-        xi = np.maximum(prior + a_p * (np.maximum(gamma - 1, 0) - prior), _XI_MIN)
-        np.divide(xi, 1 + xi, out=r)
-        v = gamma * r
-        log_gh1 = np.minimum(np.log(r) + self.half_e1(v), 0)       # LSA gain under speech presence
-        st[_SH1] = np.exp(2 * log_gh1) * pw
-        # Speech presence (Cohen's OM-LSA with Valin's sigmoid 1 / (1 + (theta / zeta)^2)). The
-        # averages over bins commute with the recursive time smoothing, so one smoothed xi serves all.
-        xs = st[_XIS]
-        xs += self.alpha_zeta * (xi - xs)
-        t_l, t_g, t_f = self.theta2
-        zl, zg, zf = smooth(xs, self.h_local), smooth(xs, self.h_global), xs.mean(axis=-1)
-        inv_presence = (1 + t_l / np.maximum(zl * zl, _TINY)) * (1 + t_g / np.maximum(zg * zg, _TINY))
-        inv_presence *= (1 + t_f / np.maximum(zf * zf, _TINY))[:, None]
-        odds = np.minimum(inv_presence - 1, self.odds_max)            # q / (1 - q), q <= q_max
-        p = 1 / (1 + odds * (1 + xi) * np.exp(-v))
-        g = np.exp(self.log_gmin + p * (log_gh1 - self.log_gmin))
-        if self.reverb_level > 0:
-            st[_POUT] = g * g * pw
-        if everyone:
-            self.count += 1
-            return y * g, g
-        self.state[:, act] = st
-        self.count[act] = count + 1
-        z = np.zeros((self.s, self.k), np.complex64)
-        gain = np.zeros((self.s, self.k), np.float32)
-        z[act] = y[act] * g
-        gain[act] = g
+        z, gain = self._frames(y[None], ids[None], None if noise is None else lambda t: noise)
+        return z[0], gain[0]
+
+    def _frames(self, y: np.ndarray, ids: np.ndarray, noise) -> tuple[np.ndarray, np.ndarray]:
+        """Frames ``y`` ``(T, S, K)`` with slot ids ``(T, S)``; ``noise(t)`` gives frame t's ``(K,)`` noise."""
+        t_total = y.shape[0]
+        z = np.zeros((t_total, self.s, self.k), np.complex64)
+        gain = np.zeros((t_total, self.s, self.k), np.float32)
+        for t0, t1 in slot_runs(ids):
+            active = ids[t0] >= 0
+            new = active & (ids[t0] != self.ids)
+            self.ids = ids[t0].copy()
+            if new.any():
+                power = (y[t0] * np.conj(y[t0])).real + _TINY
+                self._seed(np.flatnonzero(new), power, None if noise is None else noise(t0))
+            act = np.flatnonzero(active)
+            if act.size:
+                self._run(y[t0:t1], act, z[t0:t1], gain[t0:t1])
         return z, gain
 
     def process(self, separated: np.ndarray, tracks: np.ndarray, noise: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Frames ``(T, S, K)`` with tracks ``(T, S, 5)`` (and microphone noise ``(T, M, K)``)."""
-        t_total = separated.shape[0]
-        z = np.zeros((t_total, self.s, self.k), np.complex64)
-        gain = np.zeros((t_total, self.s, self.k), np.float32)
         ids = np.rint(tracks[:, :, 0]).astype(np.int64)
         y = np.asarray(separated, np.complex64)
-        for t in range(t_total):
-            nz = None
-            if noise is not None and np.any((ids[t] >= 0) & (ids[t] != self.ids)):   # only to start sources
-                nz = noise[t].mean(axis=0)
-            z[t], gain[t] = self.step(y[t], ids[t], nz)
-        return z, gain
+        return self._frames(y, ids, None if noise is None else lambda t: noise[t].mean(axis=0))
 
 
 class PostFilter(Block):

@@ -114,3 +114,24 @@ def slot_changes(ids: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, np.
     """
     active = ids >= 0
     return active & (ids != previous), active
+
+
+def slot_runs(ids: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of consecutive frames with the same track ids in every slot.
+
+    Parameters
+    ----------
+    ids : numpy.ndarray
+        ``(T, S)`` track ids per frame (-1: empty slot).
+
+    Returns
+    -------
+    list of (int, int)
+        ``[t0, t1)`` frame ranges covering ``0..T``: within one, no slot starts or ends a source,
+        so the separation blocks keep the occupied slots' state gathered and step them together.
+    """
+    t_total = ids.shape[0]
+    if t_total == 0:
+        return []
+    cut = (np.flatnonzero(np.any(ids[1:] != ids[:-1], axis=1)) + 1).tolist()
+    return list(zip([0, *cut], [*cut, t_total]))
