@@ -108,6 +108,8 @@ class SrpTables:
     max_filter: tuple[np.ndarray, np.ndarray] | None = None
     pair_vectors: np.ndarray | None = None
     pair_offsets: np.ndarray | None = None
+    coarse_a_pm: np.ndarray | None = None
+    coarse_b_pm: np.ndarray | None = None
 
     @property
     def mics(self) -> int:
@@ -213,8 +215,13 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
         f_base = f_level * (p * lags) + (np.arange(p) * lags)[:, None]
         filt = ((f_base + f_lo).ravel(), (f_base + f_hi - (1 << f_level) + 1).ravel())
         levels = max(levels, int(f_level.max()) + 1)
+    # the same queries pair-major, as rows of a (levels * P * L, T) table (:func:`_coarse_bounds`)
+    gc = hier.coarse.size
+    coarse_a_pm = coarse_a.reshape(gc, p).T.ravel()
+    coarse_b_pm = coarse_b.reshape(gc, p).T.ravel()
     return SrpTables(bins, omega, pairs, scaled, float(lag0), float(lag_step), lags, transform, hier,
-                     fine_index, fine_frac, coarse_a, coarse_b, levels, filt, d, np.arange(p) * lags)
+                     fine_index, fine_frac, coarse_a, coarse_b, levels, filt, d, np.arange(p) * lags,
+                     coarse_a_pm, coarse_b_pm)
 
 
 # --------------------------------------------------------------------------------------------- stages
@@ -255,6 +262,19 @@ def weighted_phat(spectra: np.ndarray, weights: np.ndarray | None,
     return re, im
 
 
+def pair_blocks(m: int) -> list[tuple[int, slice]]:
+    """The pairs ``(i, j > i)`` of :func:`make_tables`'s order, grouped by ``i``: ``(i, slice of pair indices)``.
+
+    Each group's second microphones are the contiguous run ``i + 1 ... M - 1``, so a group's products are
+    one broadcast operation on slices (no gathered copies).
+    """
+    out, start = [], 0
+    for i in range(m - 1):
+        out.append((i, slice(start, start + m - 1 - i)))
+        start += m - 1 - i
+    return out
+
+
 def cross_spectra(y: tuple[np.ndarray, np.ndarray], tables: SrpTables) -> np.ndarray:
     """Each pair's weighted cross-spectrum ``Y_i conj(Y_j)`` and its magnitude ``zeta_i zeta_j``.
 
@@ -269,16 +289,22 @@ def cross_spectra(y: tuple[np.ndarray, np.ndarray], tables: SrpTables) -> np.nda
         ``(3, P, T, Kb)`` float32: real part, imaginary part and magnitude (pair-major, so that each pair's
         frames are contiguous; one array, so that the smoothing runs over all three at once).
     """
-    yr, yi = y
-    i, j = tables.pairs[:, 0], tables.pairs[:, 1]
-    ar, ai, br, bi = yr[i], yi[i], yr[j], yi[j]
-    out = np.empty((3,) + ar.shape, dtype=np.float32)
-    cr, ci, mag = out
-    np.multiply(ar, br, out=cr)
-    cr += ai * bi
-    np.multiply(ai, br, out=ci)
-    ci -= ar * bi
-    np.sqrt(cr * cr + ci * ci, out=mag)
+    m = y[0].shape[0]
+    out = np.empty((3, tables.pairs.shape[0]) + y[0].shape[1:], dtype=np.float32)
+    # frames and bins flattened: long contiguous rows broadcast faster
+    yr, yi = (v.reshape(m, -1) for v in y)
+    cr, ci, mag = out.reshape(3, tables.pairs.shape[0], -1)
+    tmp = np.empty((m - 1, yr.shape[1]), dtype=np.float32)
+    for i, sl in pair_blocks(m):
+        ar, ai, br, bi = yr[i], yi[i], yr[i + 1:], yi[i + 1:]
+        tb = tmp[:br.shape[0]]
+        np.multiply(br, ar, out=cr[sl])
+        cr[sl] += np.multiply(bi, ai, out=tb)
+        np.multiply(br, ai, out=ci[sl])
+        ci[sl] -= np.multiply(bi, ar, out=tb)
+    np.multiply(cr, cr, out=mag)
+    mag += ci * ci
+    np.sqrt(mag, out=mag)
     return out
 
 
@@ -358,9 +384,10 @@ class CrossSpectrumSmoother:
         a, b = np.float32(self.alpha), np.float32(1.0 - self.alpha)
         cross *= b
         prev = self.state
+        tmp = np.empty_like(prev)
         for i in range(cross.shape[2]):      # the same float32 operations for every frame: batch-invariant
             row = cross[:, :, i]
-            row += a * prev
+            row += np.multiply(prev, a, out=tmp)
             prev = row
         self.state = prev.copy()
 
@@ -432,48 +459,121 @@ def max_filter(r: np.ndarray, tables: SrpTables) -> np.ndarray:
     return _range_max(_range_max_table(r, tables.levels), *tables.max_filter).reshape(t, p, l)
 
 
+def pair_sum(x: np.ndarray) -> np.ndarray:
+    """Sum over the leading (pair) axis of ``(P, ...)`` in the order numpy sums a contiguous last axis.
+
+    numpy adds up to 128 numbers with eight interleaved partial sums, combined as a tree, then adds the rest
+    one by one; the same operations on whole pair-major arrays give the bits of ``x.T.sum(-1)`` without
+    numpy's per-row overhead.  Longer axes fall back to numpy.
+    """
+    n = x.shape[0]
+    if n > 128:
+        return np.ascontiguousarray(np.moveaxis(x, 0, -1)).sum(axis=-1)
+    if n < 8:
+        s = x[0].copy()
+        for i in range(1, n):
+            s += x[i]
+        return s
+    m = n - n % 8
+    acc = x[:8].copy()
+    for i in range(8, m, 8):
+        acc += x[i:i + 8]
+    a = acc[0::2] + acc[1::2]                # r0 + r1, r2 + r3, r4 + r5, r6 + r7
+    b = a[0::2] + a[1::2]
+    s = b[0] + b[1]
+    for i in range(m, n):
+        s += x[i]
+    return s
+
+
 def _coarse_bounds(r: np.ndarray, tables: SrpTables) -> np.ndarray:
-    """Upper bounds of the interpolated energy of each coarse cell's fine points: ``(T, Gc)``."""
-    t, p, _ = r.shape
-    table = _range_max_table(r, tables.levels)
-    bounds = _range_max(table, tables.coarse_a, tables.coarse_b)
-    return bounds.reshape(t, -1, p).sum(axis=-1)
+    """Upper bounds of the interpolated energy of each coarse cell's fine points: ``(T, Gc)``.
+
+    Frame-minor layout: the range-maximum table is ``(levels * P * L, T)``, so every query gathers one row
+    of T values and the sum over pairs runs over whole rows.
+    """
+    t, p, l = r.shape
+    n = p * l
+    table = np.empty((tables.levels, n, t), dtype=np.float32)
+    table[0] = r.reshape(t, n).T
+    for j in range(1, tables.levels):
+        s = 1 << (j - 1)
+        np.maximum(table[j - 1, :n - s], table[j - 1, s:], out=table[j, :n - s])
+        table[j, n - s:] = table[j - 1, n - s:]
+    rows = table.reshape(-1, t)
+    va = rows.take(tables.coarse_a_pm, axis=0)
+    np.maximum(va, rows.take(tables.coarse_b_pm, axis=0), out=va)
+    bound = pair_sum(va.reshape(p, -1, t))                              # (Gc, T)
+    return np.ascontiguousarray(bound.T)
 
 
-def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.ndarray,
-                        tables: SrpTables) -> tuple[np.ndarray, ...]:
+_CUBIC_TAPS = np.arange(-1, 3).reshape(4, 1, 1)   # Catmull-Rom reads the lags i - 1 ... i + 2
+
+
+def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.ndarray, tables: SrpTables,
+                        base: np.ndarray | None = None) -> np.ndarray:
     """Energy at ``u`` (``(T, 3)``) and its gradient and Hessian on the tangent plane ``(e1, e2)``.
 
     The correlations are Catmull-Rom interpolated and differentiated analytically.  On the tangent plane,
     ``u(x) = (u + x1 e1 + x2 e2) / |.|`` gives each pair's delay ``tau(x) = tau + x . g - tau |x|^2 / 2``
     with ``g_a = e_a . d``, so the gradient is ``sum R' g`` and the Hessian ``sum (R'' g g^T - R' tau I)``.
+    ``base`` is ``(T, P)``: each frame's and pair's offset in the flattened ``r`` (computed if not given).
 
     Returns
     -------
-    tuple of numpy.ndarray
-        ``(energy, g1, g2, h11, h12, h22)``, each ``(T,)`` float64 (units of seconds for the delays).
+    numpy.ndarray
+        ``(6, T)`` float64: energy, g1, g2, h11, h12, h22 (units of seconds for the delays).
     """
     t, p, l = r.shape
-    d = tables.pair_vectors
-    tau = dot3(u, d)                                                 # (T, P) seconds
-    g1, g2 = dot3(e1, d), dot3(e2, d)
-    x = (tau - tables.lag0) * (1.0 / tables.lag_step)
+    tau, g1, g2 = dot3(np.stack((u, e1, e2)), tables.pair_vectors)    # (T, P) each, seconds
+    inv = 1.0 / tables.lag_step
+    x = tau - tables.lag0
+    x *= inv
     i1 = np.floor(x).astype(np.int64)
-    np.clip(i1, 1, l - 3, out=i1)
+    np.maximum(i1, 1, out=i1)
+    np.minimum(i1, l - 3, out=i1)
     f = x - i1
-    i1 += tables.pair_offsets + (np.arange(t) * (p * l))[:, None]
-    flat = r.reshape(-1)
-    vm, v0, v1, v2 = (flat.take(i1 + o).astype(np.float64) for o in (-1, 0, 1, 2))
-    c1 = 0.5 * (v1 - vm)
-    c2 = vm - 2.5 * v0 + 2.0 * v1 - 0.5 * v2
-    c3 = 0.5 * (v2 - vm) + 1.5 * (v0 - v1)
-    val = v0 + f * (c1 + f * (c2 + f * c3))
-    d1 = (c1 + f * (2.0 * c2 + 3.0 * f * c3)) * (1.0 / tables.lag_step)       # dR/dtau
-    d2 = (2.0 * c2 + 6.0 * f * c3) * (1.0 / tables.lag_step ** 2)            # d2R/dtau2
-    curv = (d1 * tau).sum(axis=1)
-    d2g1 = d2 * g1
-    return (val.sum(axis=1), (d1 * g1).sum(axis=1), (d1 * g2).sum(axis=1),
-            (d2g1 * g1).sum(axis=1) - curv, (d2g1 * g2).sum(axis=1), (d2 * g2 * g2).sum(axis=1) - curv)
+    i1 += tables.pair_offsets + (np.arange(t) * (p * l))[:, None] if base is None else base
+    vm, v0, v1, v2 = r.reshape(-1).take(i1 + _CUBIC_TAPS).astype(np.float64)
+    # the same float64 operations, in the same order, as the textbook form in the comments (bit for bit)
+    c1 = v1 - vm
+    c1 *= 0.5                                           # 0.5 (v1 - vm)
+    c2 = vm - 2.5 * v0
+    c2 += 2.0 * v1
+    c2 -= 0.5 * v2                                      # vm - 2.5 v0 + 2 v1 - 0.5 v2
+    c3 = v0 - v1
+    c3 *= 1.5
+    c3 += 0.5 * (v2 - vm)                               # 0.5 (v2 - vm) + 1.5 (v0 - v1)
+    terms = np.empty((7, t, p))
+    val = np.multiply(f, c3, out=terms[0])
+    val += c2
+    val *= f
+    val += c1
+    val *= f
+    val += v0                                           # v0 + f (c1 + f (c2 + f c3))
+    c2 *= 2.0
+    d1 = 3.0 * f
+    d1 *= c3
+    d1 += c2
+    d1 *= f
+    d1 += c1
+    d1 *= inv                                           # dR/dtau = (c1 + f (2 c2 + 3 f c3)) / step
+    d2 = 6.0 * f
+    d2 *= c3
+    d2 += c2
+    d2 *= 1.0 / tables.lag_step ** 2                    # d2R/dtau2 = (2 c2 + 6 f c3) / step^2
+    np.multiply(d1, g1, out=terms[1])
+    np.multiply(d1, g2, out=terms[2])
+    np.multiply(d2, g1, out=f)
+    np.multiply(f, g1, out=terms[3])
+    np.multiply(f, g2, out=terms[4])
+    np.multiply(d2, g2, out=f)
+    np.multiply(f, g2, out=terms[5])
+    np.multiply(d1, tau, out=terms[6])
+    sums = terms.sum(axis=-1)                           # (7, T)
+    sums[3] -= sums[6]                                  # h11 and h22 lose the curvature term sum R' tau
+    sums[5] -= sums[6]
+    return sums[:6]
 
 
 def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -485,37 +585,39 @@ def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> 
     a step that lowers the energy is refused and the radius halved.  Returns the refined unit vectors
     and their energies (float32).
     """
-    radius = np.full(u.shape[0], tables.grid.fine.spacing / 2)
+    t, p, l = r.shape
+    radius = np.full(t, tables.grid.fine.spacing / 2)
     max_radius = 2 * tables.grid.fine.spacing
+    base = tables.pair_offsets + (np.arange(t) * (p * l))[:, None]
     e1, e2 = tangent_basis(u)
-    state = _energy_derivatives(r, u, e1, e2, tables)
+    frame = np.stack((u, e1, e2))                                      # (3, T, 3): u, e1, e2
+    state = _energy_derivatives(r, u, e1, e2, tables, base)            # (6, T)
     for _ in range(steps):
         val, g1, g2, h11, h12, h22 = state
         det = h11 * h22 - h12 * h12
         concave = (h11 < 0) & (det > 0)
         safe = np.where(concave, det, 1.0)
-        s1 = (h12 * g2 - h22 * g1) / safe
-        s2 = (h12 * g1 - h11 * g2) / safe
-        norm = np.maximum(np.hypot(s1, s2), 1e-300)
+        grad = state[1:3]
+        step = h12 * grad[::-1]                                        # h12 g2, h12 g1
+        step -= state[[5, 3]] * grad                                   # - h22 g1, - h11 g2
+        step /= safe                                                   # the model's maximum
+        norm = np.maximum(np.hypot(step[0], step[1]), 1e-300)
         newton = concave & (norm <= radius)
         gnorm = np.maximum(np.hypot(g1, g2), 1e-300)
         # a concave model whose maximum is too far: towards it, by the radius; otherwise up the gradient
         scale = np.where(concave, radius / norm, radius / gnorm)
-        s1 = np.where(newton, s1, np.where(concave, s1, g1) * scale)
-        s2 = np.where(newton, s2, np.where(concave, s2, g2) * scale)
-        cand = u + s1[:, None] * e1 + s2[:, None] * e2
+        step = np.where(newton, step, np.where(concave, step, grad) * scale)
+        u, e1, e2 = frame
+        cand = u + step[0][:, None] * e1 + step[1][:, None] * e2
         cand /= np.sqrt(np.sum(cand * cand, axis=1, keepdims=True))
         c1, c2 = tangent_basis(cand)
-        new = _energy_derivatives(r, cand, c1, c2, tables)
+        new = _energy_derivatives(r, cand, c1, c2, tables, base)
         ok = new[0] >= val
-        ok3 = ok[:, None]
-        u = np.where(ok3, cand, u)
-        e1 = np.where(ok3, c1, e1)
-        e2 = np.where(ok3, c2, e2)
-        state = tuple(np.where(ok, a, b) for a, b in zip(new, state))
+        frame = np.where(ok[None, :, None], np.stack((cand, c1, c2)), frame)
+        state = np.where(ok, new, state)
         # a full step that worked may be followed by a longer one; a refused one by a shorter one
         radius = np.where(ok, np.where(newton, radius, np.minimum(2 * radius, max_radius)), radius / 2)
-    return u, state[0].astype(np.float32)
+    return frame[0], state[0].astype(np.float32)
 
 
 def _best_of(r: np.ndarray, tables: SrpTables, cand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -632,7 +734,8 @@ def project_out(y: tuple[np.ndarray, np.ndarray], u: np.ndarray,
     return out_r, out_i
 
 
-def remove_source(cross: np.ndarray, u: np.ndarray, energy: np.ndarray, tables: SrpTables) -> None:
+def remove_source(cross: np.ndarray, u: np.ndarray, energy: np.ndarray, tables: SrpTables,
+                  weight_mean: tuple[np.ndarray, np.ndarray] | None = None) -> None:
     """Subtract the cross-spectra of a plane wave from ``u`` fitted to the map (CLEAN), in place.
 
     In each bin the plane wave's amplitude is the smaller of (a) the bin's steered cross-spectrum at ``u``
@@ -654,25 +757,46 @@ def remove_source(cross: np.ndarray, u: np.ndarray, energy: np.ndarray, tables: 
         ``(T, 3)`` directions found.
     energy : numpy.ndarray
         ``(T,)`` their energies.
+    weight_mean : tuple of numpy.ndarray, optional
+        :func:`mean_weights` of the magnitudes, if already computed.
     """
     cr, ci, mag = cross
-    i, j = tables.pairs[:, 0], tables.pairs[:, 1]
+    if weight_mean is None:
+        weight_mean = mean_weights(mag)
+    mean_mag, total = weight_mean
+    m_count = tables.mics
     # microphone phases w u.p/c; a pair's is the difference, so only M (not P) sines and cosines are needed
     ph = (dot3(u, tables.positions).T[:, :, None] * tables.omega[None, None, :]).astype(np.float32)
     cm, sm = np.cos(ph), np.sin(ph)                                     # (M, T, Kb)
-    c = cm[j] * cm[i]
-    c += sm[j] * sm[i]                                                  # cos(w tau_ij), tau_ij = u.(p_j - p_i)/c
-    s = sm[j] * cm[i]
-    s -= cm[j] * sm[i]                                                  # sin(w tau_ij)
-    steered = (cr * c - ci * s).mean(axis=0)                           # (T, Kb)
+    c = np.empty_like(cr)                                               # cos(w tau_ij), tau_ij = u.(p_j - p_i)/c
+    s = np.empty_like(cr)                                               # sin(w tau_ij)
+    c2, s2 = c.reshape(c.shape[0], -1), s.reshape(s.shape[0], -1)      # flat rows broadcast faster
+    cm2, sm2 = cm.reshape(m_count, -1), sm.reshape(m_count, -1)
+    tmp = np.empty((m_count - 1, cm2.shape[1]), dtype=np.float32)
+    for i, sl in pair_blocks(m_count):
+        tb = tmp[:sl.stop - sl.start]
+        np.multiply(cm2[i + 1:], cm2[i], out=c2[sl])
+        c2[sl] += np.multiply(sm2[i + 1:], sm2[i], out=tb)
+        np.multiply(sm2[i + 1:], cm2[i], out=s2[sl])
+        s2[sl] -= np.multiply(cm2[i + 1:], sm2[i], out=tb)
+    prod = np.multiply(cr, c)
+    prod -= ci * s
+    steered = prod.mean(axis=0)                                         # (T, Kb)
     np.maximum(steered, 0, out=steered)
-    shape = mag.mean(axis=0)                                            # (T, Kb)
-    total = shape.sum(axis=1, keepdims=True)
-    scale = np.maximum(energy.astype(np.float32), 0)[:, None] * np.float32(shape.shape[1])
-    shape *= scale / np.maximum(total, np.float32(EPS))
-    amp = np.minimum(steered, shape)[None]                              # (1, T, Kb)
-    cr -= amp * c
-    ci += amp * s
+    scale = np.maximum(energy.astype(np.float32), 0)[:, None] * np.float32(mean_mag.shape[1])
+    amp = mean_mag * (scale / np.maximum(total, np.float32(EPS)))
+    np.minimum(steered, amp, out=amp)                                   # (T, Kb)
+    cr -= np.multiply(c, amp, out=prod)
+    ci += np.multiply(s, amp, out=prod)
+
+
+def mean_weights(mag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over pairs of the ``(P, T, Kb)`` cross-spectrum magnitudes ``(T, Kb)``, and its sum over bins ``(T, 1)``.
+
+    :func:`remove_source` never changes the magnitudes: one computation serves all Q searches of a batch.
+    """
+    mean = mag.mean(axis=0)
+    return mean, mean.sum(axis=1, keepdims=True)
 
 
 def probabilities(energy: np.ndarray, e_t: float, later: tuple[float, ...] = DEFAULT_PROBABILITIES) -> np.ndarray:
@@ -741,6 +865,7 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
     cross = cross_spectra(y, tables)
     if smoother is not None:
         smoother.process(cross)
+    weight_mean = mean_weights(cross[2]) if removal == "clean" and count > 1 else None
     for q in range(count):
         r = max_filter(correlations(cross[0], cross[1], tables), tables)
         u, e = search(r, tables, candidates, max_cells, exhaustive, refine)
@@ -748,7 +873,7 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
         out[:, q, 3] = e
         if q + 1 < count:
             if removal == "clean":
-                remove_source(cross, u, e, tables)
+                remove_source(cross, u, e, tables, weight_mean)
             else:
                 y = project_out(y, u, tables)
                 cross = cross_spectra(y, tables)
