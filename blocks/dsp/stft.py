@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import scipy.fft
 
 from flowears.block import Block, BlockError, RunContext, StreamMeta
 from flowears.blocks.dsp.windows import WINDOWS, analysis_window, synthesis_window
@@ -41,18 +42,28 @@ class Stft(Block):
         self._hop = hop
         self._win = analysis_window(self.window, self.frame, hop).astype(np.float32)
         self._buf = np.zeros((ctx.sizes["M"], self.frame - hop), np.float32)
+        self._frames = np.empty((0, ctx.sizes["M"], self.frame))   # windowed frames, grown to the largest T
 
     def process(self, samples: np.ndarray) -> dict[str, np.ndarray]:
         t, m, h = samples.shape
         n = self.frame
+        keep = n - h
         if t == 0:
             return {"spectra": np.zeros((0, m, n // 2 + 1), np.complex64)}
         # One contiguous signal of the history plus the new hops, then strided frames over it.
-        signal = np.concatenate([self._buf, samples.transpose(1, 0, 2).reshape(m, t * h)], axis=1)
-        frames = np.lib.stride_tricks.sliding_window_view(signal, n, axis=1)[:, ::h][:, :t]
-        spectra = np.fft.rfft(frames * self._win, axis=-1).astype(np.complex64)
-        self._buf = signal[:, signal.shape[1] - (n - h):].copy()
-        return {"spectra": spectra.transpose(1, 0, 2)}
+        signal = np.empty((m, keep + t * h), np.float32)
+        signal[:, :keep] = self._buf
+        signal[:, keep:].reshape(m, t, h)[...] = samples.transpose(1, 0, 2)
+        frames = np.lib.stride_tricks.sliding_window_view(signal, n, axis=1)[:, ::h][:, :t]   # (M, T, N) view
+        if self._frames.shape[0] < t:
+            self._frames = np.empty((t, m, n))
+        # The window product rounded to float32 (as X = rfft(w x) of float32 frames), stored as float64 in
+        # (T, M, N) order: the double-precision FFT of exactly those values, cast to complex64, is what
+        # numpy.fft.rfft gives for float32 input (it computes in double), about twice as fast.
+        windowed = np.multiply(frames.transpose(1, 0, 2), self._win, out=self._frames[:t], dtype=np.float32)
+        spectra = scipy.fft.rfft(windowed, axis=-1).astype(np.complex64)
+        self._buf = signal[:, signal.shape[1] - keep:].copy()
+        return {"spectra": spectra}
 
 
 class Istft(Block):
@@ -90,16 +101,20 @@ class Istft(Block):
     def _synthesize(self, spectra: np.ndarray) -> np.ndarray:
         t, c, _ = spectra.shape
         n, h = self._n, self._hop
-        frames = np.fft.irfft(spectra, n=n, axis=-1).astype(np.float32) * self._syn  # (T, C, N)
-        out = np.zeros((c, t * h + n - h), np.float32)
-        out[:, : n - h] = self._acc
-        # Overlap-add by sub-blocks of one hop, N/H vectorised adds.  The last sub-block goes first so that
-        # each sample sums its frames oldest first, as it would one frame at a time: bit-identical for any T.
-        for i in reversed(range(n // h)):
-            seg = frames[:, :, i * h:(i + 1) * h].transpose(1, 0, 2).reshape(c, t * h)
-            out[:, i * h: i * h + t * h] += seg
-        self._acc = out[:, t * h:].copy()
-        return out[:, : t * h].reshape(c, t, h).transpose(1, 0, 2)
+        k = n // h
+        # irfft of complex64 in single precision (numpy.fft.irfft does the same for complex64: same values)
+        frames = scipy.fft.irfft(spectra, n=n, axis=-1)
+        frames *= self._syn                                                  # (T, C, N) float32
+        # Overlap-add in hop segments: out[s] = sum over i of frame (s - i)'s segment i, summed oldest first
+        # (i = k-1 down to 0) onto zeros and the carried partial sums, as it would be one frame at a time:
+        # bit-identical for any T.
+        out = np.zeros((t + k - 1, c, h), np.float32)
+        out[: k - 1] = self._acc.reshape(c, k - 1, h).transpose(1, 0, 2)
+        parts = frames.reshape(t, c, k, h)
+        for i in reversed(range(k)):
+            out[i: i + t] += parts[:, :, i]
+        self._acc = out[t:].transpose(1, 0, 2).reshape(c, n - h)
+        return out[:t]
 
 
 class SourceIstft(Istft):

@@ -26,38 +26,63 @@ from flowears.ports import In, Out, Power, Spectra
 SMOOTHING = (0.25, 0.5, 0.25)  # Cohen's w = 1 Hanning window over frequency
 
 
-def smooth_frequency(power: np.ndarray, b: tuple[float, float, float] = SMOOTHING) -> np.ndarray:
-    """Smooth power spectra along the last axis with a 3-tap window, renormalised at the edges."""
+def smooth_frequency(power: np.ndarray, b: tuple[float, float, float] = SMOOTHING,
+                     out: np.ndarray | None = None) -> np.ndarray:
+    """Smooth power spectra along the last axis with a 3-tap window, renormalised at the edges.
+
+    ``out``, when given, is a float32 array of the same shape that receives the result.
+    """
     p = np.ascontiguousarray(power, dtype=np.float32)
     k = p.shape[-1]
     if k < 2:
-        return p.copy()
+        return p.copy() if out is None else np.copyto(out, p) or out
     flat = p.reshape(-1)
-    out = np.multiply(flat, np.float32(b[1]))
+    res = np.multiply(flat, np.float32(b[1]), out=None if out is None else out.reshape(-1))
     tmp = np.empty(flat.size - 1, dtype=np.float32)
     # shifted sums over the flattened frames (contiguous: fast); each row's two ends are redone below
-    out[1:] += np.multiply(flat[:-1], np.float32(b[0]), out=tmp)
-    out[:-1] += np.multiply(flat[1:], np.float32(b[2]), out=tmp)
-    out = out.reshape(p.shape)
-    out[..., 0] = (b[1] * p[..., 0] + b[2] * p[..., 1]) / (b[1] + b[2])
-    out[..., -1] = (b[0] * p[..., -2] + b[1] * p[..., -1]) / (b[0] + b[1])
-    return out
+    res[1:] += np.multiply(flat[:-1], np.float32(b[0]), out=tmp)
+    res[:-1] += np.multiply(flat[1:], np.float32(b[2]), out=tmp)
+    res = res.reshape(p.shape)
+    res[..., 0] = (b[1] * p[..., 0] + b[2] * p[..., 1]) / (b[1] + b[2])
+    res[..., -1] = (b[0] * p[..., -2] + b[1] * p[..., -1]) / (b[0] + b[1])
+    return res
 
 
-def _smooth_time(x: np.ndarray, alpha: float, state: np.ndarray, floor: float | None = None) -> np.ndarray:
+def power_spectra(spectra: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``|X|^2`` in float32 as ``re^2 + im^2`` (each rounded to float32 first): ``(...)`` float32.
+
+    ``out``, when given, is a float32 array of the same shape that receives the result.
+    """
+    x = np.asarray(spectra)
+    if not np.iscomplexobj(x):
+        return np.square(x, dtype=np.float32, out=out)
+    power = np.square(x.real, dtype=np.float32, out=out)
+    power += np.square(x.imag, dtype=np.float32)
+    return power
+
+
+def _smooth_time(x: np.ndarray, alpha: float, state: np.ndarray, floor: float | None = None,
+                 out: np.ndarray | None = None) -> np.ndarray:
     """``y_t = alpha y_(t-1) + (1 - alpha) x_t`` along axis 0 from ``y_(-1) = state``, in float32.
 
     The same float32 operations run for every frame, so batch boundaries change nothing.  Values below
     ``floor`` become 0: a decaying probability would otherwise pass through the float32 subnormal range,
-    where arithmetic is a hundred times slower.
+    where arithmetic is a hundred times slower.  (A frame loop of whole-frame operations: scipy's lfilter
+    gives the same numbers but is several times slower on thousands of short columns.)  ``out`` may be
+    ``x`` itself.
     """
     a = np.float32(alpha)
-    y = (1 - a) * x
+    y = np.multiply(x, 1 - a, dtype=np.float32, out=out)
+    if y.shape[0] == 0:
+        return y
+    tmp = np.empty(y.shape[1:], np.float32)
+    keep = np.empty(y.shape[1:], bool) if floor is not None else None
     prev = state
     for i in range(y.shape[0]):
-        prev = np.add(a * prev, y[i], out=y[i])
-        if floor is not None:
-            prev[prev < floor] = 0
+        prev = np.add(np.multiply(prev, a, out=tmp), y[i], out=y[i])
+        if keep is not None:
+            # prev * (prev >= floor): the values are >= 0 or NaN, so this is exactly prev[prev < floor] = 0
+            np.multiply(prev, np.greater_equal(prev, floor, out=keep), out=prev)
     return y
 
 
@@ -98,6 +123,8 @@ class McraEstimator:
         z = np.zeros(self.shape, dtype=np.float32)
         self.s, self.s_min, self.s_tmp, self.p, self.noise = z, z.copy(), z.copy(), z.copy(), z.copy()
         self.frames = 0
+        self._work: np.ndarray | None = None     # (4, T) + shape float32 work arrays, grown as needed
+        self._flags: np.ndarray | None = None
 
     def process(self, power: np.ndarray) -> np.ndarray:
         """Noise estimates after each frame.
@@ -118,38 +145,47 @@ class McraEstimator:
             return np.zeros(y.shape, np.float32)
         if y.shape[1:] != self.shape:
             raise ValueError(f"power frames must be {self.shape}, got {y.shape[1:]}")
-        sf = smooth_frequency(y)
+        # Work arrays kept from call to call: fresh batch-sized arrays would cost page faults every call.
+        if self._work is None or self._work.shape[1] < t:
+            self._work = np.empty((4, t) + self.shape, np.float32)
+            self._flags = np.empty((t,) + self.shape, bool)
+        sf, s, s_min, s_tmp = self._work[:, :t]
+        smooth_frequency(y, out=sf)
         first = self.frames == 0
         if first:  # start from the first frame itself rather than from zero
             self.s = sf[0].copy()
             self.s_min = sf[0].copy()
             self.s_tmp = sf[0].copy()
             self.noise = y[0].copy()
-        s = _smooth_time(sf, self.alpha_s, self.s)
-        s_min, s_tmp = self._minima(s)
-        present = (s > np.float32(self.delta) * s_min).astype(np.float32)
-        p = _smooth_time(present, self.alpha_p, self.p, floor=np.float32(1e-12))
+        _smooth_time(sf, self.alpha_s, self.s, out=s)
+        self._minima(s, s_min, s_tmp)
+        last_min, last_tmp = s_min[-1].copy(), s_tmp[-1].copy()
+        # speech presence I = S > delta S_min, then its smoothing p (sf is free again: it holds both)
+        present = np.greater(s, np.multiply(s_min, np.float32(self.delta), out=sf), out=self._flags[:t])
+        p = _smooth_time(present, self.alpha_p, self.p, floor=np.float32(1e-12), out=sf)
         # noise update rate: alpha_d, but never slower than the running mean of the frames seen so far, so
         # that the estimate starts as an average of the first frames rather than one frame's periodogram
         n = self.frames + np.arange(t, dtype=np.float64)
         base = np.minimum(self.alpha_d, n / (n + 1)).astype(np.float32).reshape((t,) + (1,) * (y.ndim - 1))
-        rate = base + (1 - base) * p                                                   # (T, ...)
-        out = (1 - rate) * y
+        rate = np.multiply(1 - base, p, out=s_min)
+        rate += base                                                                   # (T, ...)
+        out = np.subtract(np.float32(1), rate)
+        out *= y
         lam = self.noise
+        tmp = np.empty(self.shape, np.float32)
         for i in range(t):
             if first and i == 0:
                 out[0] = lam
             else:
-                lam = np.add(rate[i] * lam, out[i], out=out[i])
+                lam = np.add(np.multiply(rate[i], lam, out=tmp), out[i], out=out[i])
         self.noise = lam.copy()   # copies: the caller owns the returned frames
-        self.s, self.s_min, self.s_tmp, self.p = s[-1].copy(), s_min[-1].copy(), s_tmp[-1].copy(), p[-1].copy()
+        self.s, self.s_min, self.s_tmp, self.p = s[-1].copy(), last_min, last_tmp, p[-1].copy()
         self.frames += t
         return out
 
-    def _minima(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Running minima ``S_min`` and ``S_tmp`` of the frames of ``s`` (window restarts every L)."""
-        s_min = np.empty_like(s)
-        s_tmp = np.empty_like(s)
+    def _minima(self, s: np.ndarray, s_min: np.ndarray, s_tmp: np.ndarray) -> None:
+        """Running minima ``S_min`` and ``S_tmp`` of the frames of ``s`` (window restarts every L), into
+        ``s_min`` and ``s_tmp``."""
         m, tmp = self.s_min, self.s_tmp
         for i in range(s.shape[0]):
             n = self.frames + i                     # global index of frame i
@@ -160,7 +196,6 @@ class McraEstimator:
             else:
                 m = np.minimum(m, s[i], out=s_min[i])
                 tmp = np.minimum(tmp, s[i], out=s_tmp[i])
-        return s_min, s_tmp
 
 
 class Mcra(Block):
@@ -191,14 +226,17 @@ class Mcra(Block):
         shape = (ctx.sizes["M"], ctx.sizes["K"])
         self._est = McraEstimator(shape, self.alpha_s, self.alpha_p, self.alpha_d,
                                   self.frames_per_window(ctx.meta), self.delta)
+        self._power = np.empty((0,) + shape, np.float32)
 
     def reset(self) -> None:
         self._est.reset()
 
     def process(self, spectra: np.ndarray) -> dict[str, np.ndarray]:
-        x = np.asarray(spectra)
-        power = x.real.astype(np.float32) ** 2 + x.imag.astype(np.float32) ** 2
-        return {"noise": self._est.process(power)}
+        t = spectra.shape[0]
+        if self._power.shape[0] < t:
+            self._power = np.empty((t,) + self._est.shape, np.float32)
+        # the estimator keeps no reference to the power it is given: one buffer serves every call
+        return {"noise": self._est.process(power_spectra(spectra, out=self._power[:t]))}
 
 
-__all__ = ["Mcra", "McraEstimator", "smooth_frequency"]
+__all__ = ["Mcra", "McraEstimator", "power_spectra", "smooth_frequency"]
