@@ -98,11 +98,7 @@ class TrackerBlock(Block):
         self._core = TrackerCore(self.make_bank(dt, rng), self.config(), slots, dt)
 
     def process(self, potentials: np.ndarray) -> dict[str, np.ndarray]:
-        t = potentials.shape[0]
-        out = np.empty((t, self._core.slots, 5), np.float64)
-        for i in range(t):
-            out[i] = self._core.step(potentials[i])
-        return {"tracks": out}
+        return {"tracks": self._core.run(potentials)}
 
     # helpers for list parameters -------------------------------------------------------------------
     def _floats(self, name: str, count: int) -> list[float]:

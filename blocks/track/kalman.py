@@ -34,23 +34,35 @@ from .tracker import TrackerConfig, TrackerCore
 
 LOG_2PI = math.log(2.0 * math.pi)
 
+try:  # the C function behind np.einsum and np.linalg.inv: the same results without the Python wrappers
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover
+    _einsum = np.einsum
+try:
+    from numpy.linalg import _umath_linalg
+
+    def _inv(a: np.ndarray) -> np.ndarray:
+        return _umath_linalg.inv(a, signature="d->d")
+except ImportError:  # pragma: no cover
+    _inv = np.linalg.inv
+
 
 def _tangent_basis(u: np.ndarray) -> np.ndarray:
-    """``(n, 2, 3)`` orthonormal vectors perpendicular to each unit vector of ``u`` ``(n, 3)``."""
-    x, y, z = u[:, 0], u[:, 1], u[:, 2]
-    basis = np.zeros((u.shape[0], 2, 3))
-    polar = np.abs(z) >= 0.9
-    # e1 = ref x u with ref = z (or x near the poles), normalised; e2 = u x e1
-    e1 = basis[:, 0]
-    e1[:, 0] = np.where(polar, 0.0, -y)
-    e1[:, 1] = np.where(polar, -z, x)
-    e1[:, 2] = np.where(polar, y, 0.0)
-    e1 /= np.sqrt(np.einsum("nk,nk->n", e1, e1))[:, None]
-    e2 = basis[:, 1]
-    e2[:, 0] = y * e1[:, 2] - z * e1[:, 1]
-    e2[:, 1] = z * e1[:, 0] - x * e1[:, 2]
-    e2[:, 2] = x * e1[:, 1] - y * e1[:, 0]
-    return basis
+    """``(n, 2, 3)`` orthonormal vectors perpendicular to each unit vector of ``u`` ``(n, 3)``.
+
+    ``e1 = ref x u`` with ``ref = z`` (or ``x`` near the poles), normalised; ``e2 = u x e1``.  Per track
+    in Python floats (a few tracks: cheaper than a dozen numpy calls), the norm by the same einsum as
+    before so that the rounding does not change.
+    """
+    rows = u.tolist()
+    e1 = [(0.0, -z, y) if abs(z) >= 0.9 else (-y, x, 0.0) for x, y, z in rows]
+    raw = np.array(e1).reshape(-1, 3)
+    norms = np.sqrt(_einsum("nk,nk->n", raw, raw)).tolist()
+    basis = []
+    for (x, y, z), (a, b, c), m in zip(rows, e1, norms):
+        a, b, c = a / m, b / m, c / m
+        basis.append(((a, b, c), (y * c - z * b, z * a - x * c, x * b - y * a)))
+    return np.array(basis).reshape(-1, 2, 3)
 
 
 class KalmanBank:
@@ -79,6 +91,7 @@ class KalmanBank:
         g = np.concatenate([dt * b * eye, b * eye])                # noise enters the velocity, eq 8
         self.Qm = g @ g.T
         self.r2 = observation_std ** 2
+        self._r2_eye = self.r2 * np.eye(3)
         self.log_mass = math.log(observation_mass)
         self.P0 = np.diag([spawn_spread ** 2] * 3 + [beta ** 2] * 3)
         self.x = np.zeros((0, 6))
@@ -90,31 +103,42 @@ class KalmanBank:
 
     def predict(self) -> None:
         self.x = self.x @ self.Fm.T
-        self.P = self.Fm @ self.P @ self.Fm.T + self.Qm
+        p = self.Fm @ self.P @ self.Fm.T
+        p += self.Qm
+        self.P = p
         self._project()
 
     def _project(self) -> None:
         """Position back on the unit sphere, velocity tangent to it (in place)."""
         pos, vel = self.x[:, :3], self.x[:, 3:]
-        pos /= np.sqrt(np.einsum("nk,nk->n", pos, pos))[:, None]
-        vel -= np.einsum("nk,nk->n", vel, pos)[:, None] * pos
+        pos /= np.sqrt(_einsum("nk,nk->n", pos, pos))[:, None]
+        vel -= _einsum("nk,nk->n", vel, pos)[:, None] * pos
 
     def log_likelihood(self, obs: np.ndarray) -> np.ndarray:
         """``(n, Q)`` log of ``observation_mass`` x the predicted Gaussian density per steradian."""
         u = self.x[:, :3]
         basis = _tangent_basis(u)                                  # (n, 2, 3)
-        cos = np.clip(u @ obs.T, -1.0, 1.0)                        # (n, Q)
-        theta = np.arccos(cos)
+        cos = u @ obs.T                                            # (n, Q)
+        np.maximum(cos, -1.0, out=cos)
+        np.minimum(cos, 1.0, out=cos)
+        theta = np.arccos(cos).tolist()
         proj = basis @ obs.T                                       # (n, 2, Q)
-        norm = np.sqrt(np.einsum("niq,niq->nq", proj, proj))
-        # azimuthal-equidistant coordinates: the direction of the projection, at distance theta
-        nu = proj * (theta / np.maximum(norm, 1e-300))[:, None, :]
-        s = basis @ (self.P[:, :3, :3] + self.r2 * np.eye(3)) @ basis.transpose(0, 2, 1)  # (n, 2, 2)
-        a, b, d = s[:, 0, 0, None], s[:, 0, 1, None], s[:, 1, 1, None]
-        det = a * d - b * b
-        u1, u2 = nu[:, 0], nu[:, 1]
-        maha = (d * u1 * u1 - 2.0 * b * u1 * u2 + a * u2 * u2) / det
-        return self.log_mass - 0.5 * maha - LOG_2PI - 0.5 * np.log(det)
+        norm = np.sqrt(_einsum("niq,niq->nq", proj, proj)).tolist()
+        s = (basis @ (self.P[:, :3, :3] + self._r2_eye) @ basis.transpose(0, 2, 1)).tolist()   # (n, 2, 2)
+        dets = [a * d - b * b for (a, b), (_, d) in s]
+        half_log_det = (0.5 * np.log(np.array(dets))).tolist()
+        # per pair in floats: azimuthal-equidistant coordinates (the direction of the projection, at
+        # distance theta) and their Mahalanobis distance in the 2 x 2 covariance s
+        log_mass, out = self.log_mass, []
+        for ((a, b), (_, d)), det, hl, (p1, p2), th, nm in zip(s, dets, half_log_det, proj.tolist(), theta, norm):
+            row = []
+            for x1, x2, t, m in zip(p1, p2, th, nm):
+                r = t / max(m, 1e-300)
+                u1, u2 = x1 * r, x2 * r
+                maha = (d * u1 * u1 - 2.0 * b * u1 * u2 + a * u2 * u2) / det
+                row.append(log_mass - 0.5 * maha - LOG_2PI - hl)
+            out.append(row)
+        return np.array(out)
 
     def update(self, obs: np.ndarray, p_pair: np.ndarray, p_seen: np.ndarray) -> None:
         """PDA correction of each filter with the assignment probabilities ``p_pair`` ``(n, Q)``."""
@@ -122,16 +146,23 @@ class KalmanBank:
             return
         u = self.x[:, :3]
         innov = obs[None, :, :] - u[:, None, :]                    # (n, Q, 3)
-        s = self.P[:, :3, :3] + self.r2 * np.eye(3)
-        k = self.P[:, :, :3] @ np.linalg.inv(s)                    # (n, 6, 3)
-        nu = np.einsum("nq,nqk->nk", p_pair, innov)                # combined innovation
-        spread = np.einsum("nq,nqi,nqj->nij", p_pair, innov, innov) - nu[:, :, None] * nu[:, None, :]
-        self.x += np.einsum("nij,nj->ni", k, nu)
+        P = self.P
+        s = P[:, :3, :3] + self._r2_eye
+        k = P[:, :, :3] @ _inv(s)                                  # (n, 6, 3)
+        nu = _einsum("nq,nqk->nk", p_pair, innov)                  # combined innovation
+        spread = _einsum("nq,nqi,nqj->nij", p_pair, innov, innov)
+        spread -= nu[:, :, None] * nu[:, None, :]
+        self.x += _einsum("nij,nj->ni", k, nu)
         kt = k.transpose(0, 2, 1)
-        p_c = self.P - k @ s @ kt
+        p_c = P - k @ s @ kt
         beta0 = (1.0 - p_seen)[:, None, None]
-        self.P = beta0 * self.P + (1.0 - beta0) * p_c + k @ spread @ kt
-        self.P = 0.5 * (self.P + self.P.transpose(0, 2, 1))
+        p_c *= 1.0 - beta0
+        P = beta0 * P
+        P += p_c
+        P += k @ spread @ kt
+        P += P.transpose(0, 2, 1).copy()
+        P *= 0.5
+        self.P = P
         self._project()
 
     def positions(self) -> np.ndarray:

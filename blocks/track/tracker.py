@@ -99,6 +99,11 @@ def frames_for(seconds: float, dt: float) -> int:
 class TrackerCore:
     """Tracks potential sources frame by frame with a bank of per-source filters.
 
+    The per-track quantities are Python lists of floats and ints: with at most a few tracks and
+    potentials a frame, plain float arithmetic costs less than the numpy calls it replaces, and gives
+    the same numbers (the same IEEE operations in the same order).  Logarithms, exponentials, sums and
+    products of arrays stay numpy calls, whose rounding the filters' results depend on.
+
     Parameters
     ----------
     bank : FilterBank
@@ -129,91 +134,132 @@ class TrackerCore:
         else:
             gate = config.gate
             self._posteriors = lambda h0, h2, pair: assignment_posteriors(h0, h2, pair, gate=gate)
+        self._blank = np.zeros((self.slots, 5))
+        self._blank[:, 0] = -1.0
         self.next_id = 1
-        self.slot = np.zeros(0, np.intp)       # slot of each track
-        self.ids = np.zeros(0, np.int64)       # -1 while tentative
-        self.p_exist = np.zeros(0)             # P(E_s^l | O^{1:l-1}), eq 24
-        self.p_seen = np.zeros(0)              # P_s^l, eq 23
-        self.a_post = np.zeros(0)              # P(A_s^l | O^{1:l}), eq 21
-        self.age = np.zeros(0, np.int64)       # frames since spawned
-        self.seen = np.zeros(0, np.int64)      # frames with P_s >= confirm_level
-        self.evident = np.zeros(0, np.int64)   # frames of evidence (sum_q P_s(q) P_q >= evidence_level)
-        self.quiet = np.zeros(0, np.int64)     # consecutive frames without evidence
+        self.slot: list[int] = []        # slot of each track
+        self.ids: list[int] = []         # -1 while tentative
+        self.p_exist: list[float] = []   # P(E_s^l | O^{1:l-1}), eq 24
+        self.p_seen: list[float] = []    # P_s^l, eq 23
+        self.a_post: list[float] = []    # P(A_s^l | O^{1:l}), eq 21
+        self.age: list[int] = []         # frames since spawned
+        self.seen: list[int] = []        # frames with P_s >= confirm_level
+        self.evident: list[int] = []     # frames of evidence (sum_q P_s(q) P_q >= evidence_level)
+        self.quiet: list[int] = []       # consecutive frames without evidence
         # diagnostics of the last frame
         self.last_p_pair = np.zeros((0, 0))
         self.last_p_h2 = np.zeros(0)
 
     # ----------------------------------------------------------------------------------------------
+    def run(self, frames: np.ndarray) -> np.ndarray:
+        """Process ``T`` frames of potentials ``(T, Q, 5)`` and return the tracks ``(T, S, 5)``."""
+        frames = np.asarray(frames, np.float64)
+        out = np.empty((frames.shape[0], self.slots, 5))
+        out[:] = self._blank
+        if frames.shape[0]:
+            xyz = frames[..., :3]
+            norms = np.sqrt(np.einsum("tqk,tqk->tq", xyz, xyz)).tolist()
+            for row, norm, dest in zip(frames.tolist(), norms, out):
+                self._step(row, norm, dest)
+        return out
+
     def step(self, frame: np.ndarray) -> np.ndarray:
         """Process one frame of potentials ``(Q, 5)`` and return the tracks ``(S, 5)``."""
+        return self.run(np.asarray(frame, np.float64)[None])[0]
+
+    def _step(self, frame: list[list[float]], norms: list[float], out: np.ndarray) -> None:
+        """One frame: potentials as rows of 5 floats, their direction norms; writes the tracks to ``out``."""
         cfg = self.cfg
-        obs, prob = _valid_observations(frame)
-        n = self.bank.n
-        log_p = np.log(prob)
-        log_h0 = np.log1p(-prob) + self._log_false                        # eqs 17-18, H0
-        log_h2 = log_p + self._log_new                                     # eqs 17-18, H2
-        if n:
-            a_prior = cfg.p_inactive_active + (cfg.p_active_active - cfg.p_inactive_active) * self.a_post  # eq 20
-            e_prev = self.p_exist
-            e_prior = self.p_seen + (1.0 - self.p_seen) * cfg.p0 * e_prev / (1.0 - (1.0 - cfg.p0) * e_prev)  # eq 24
-            p_obs = e_prior * a_prior                                                                    # eq 19
-            self.bank.predict()
-        if n and obs.shape[0]:
-            log_pair = self.bank.log_likelihood(obs).T                    # eq 17, H1
-            log_pair += log_p[:, None]
-            log_pair += np.log(np.maximum(p_obs, 1e-300))[None, :]         # eq 18, H1
-            p_pair, _, p_h2 = self._posteriors(log_h0, log_h2, log_pair)
-            p_seen = np.minimum(p_pair.sum(axis=0), 1.0)                  # eq 23
-            evidence = prob @ p_pair
+        # the usable potentials: rows with a non-finite value or a (near) zero direction are skipped (localizers
+        # may pad with them); probabilities are clipped to [1e-12, 1 - 1e-12] so that every logarithm stays finite
+        obs_rows, probs = [], []
+        for (x, y, z, _, p), norm in zip(frame, norms):
+            if norm > 0.5 and math.isfinite(p):          # False for NaN too
+                obs_rows.append((x / norm, y / norm, z / norm))
+                probs.append(min(max(p, 1e-12), 1.0 - 1e-12))
+        nq, n = len(probs), len(self.ids)
+        if not n and not nq:
+            self.last_p_pair, self.last_p_h2 = _NO_PAIR, _NO_PROB
+            return
+        if nq:
+            obs = np.array(obs_rows)
+            prob = np.array(probs)
+            log_p = np.log(prob)
+            log_h0 = np.log1p(-prob) + self._log_false                    # eqs 17-18, H0
+            log_h2 = log_p + self._log_new                                 # eqs 17-18, H2
         else:
-            p_pair = np.zeros((obs.shape[0], n))
-            p_h2 = np.exp(log_h2 - np.logaddexp(log_h0, log_h2))
-            p_seen = np.zeros(n)
-            evidence = np.zeros(n)
-        self.last_p_pair, self.last_p_h2 = p_pair, p_h2
+            obs = _NO_OBS
         if n:
-            self.bank.update(obs, p_pair.T, p_seen)
-            a_obs = cfg.p_b + cfg.p_m * p_seen                                                           # eq 22
-            on = a_prior * a_obs
-            self.a_post = on / (on + (1.0 - a_prior) * (1.0 - a_obs) + 1e-300)                          # eq 21
-            self.p_exist = e_prior
-            self.p_seen = p_seen
+            p0, pia = cfg.p0, cfg.p_inactive_active
+            gain = cfg.p_active_active - pia
+            a_prior = [pia + gain * a for a in self.a_post]                                       # eq 20
+            e_prior = [s + (1.0 - s) * p0 * e / (1.0 - (1.0 - p0) * e)
+                       for s, e in zip(self.p_seen, self.p_exist)]                                # eq 24
+            self.bank.predict()
+            if nq:
+                log_obs = np.log(np.array([max(e * a, 1e-300) for e, a in zip(e_prior, a_prior)]))  # eq 19
+                log_pair = self.bank.log_likelihood(obs).T                 # eq 17, H1
+                log_pair += log_p[:, None]
+                log_pair += log_obs[None, :]                               # eq 18, H1
+                p_pair, _, p_h2 = self._posteriors(log_h0, log_h2, log_pair)
+                p_seen_arr = np.minimum(p_pair.sum(axis=0), 1.0)          # eq 23
+                evidence = (prob @ p_pair).tolist()
+            else:
+                p_pair, p_h2 = np.zeros((0, n)), _NO_PROB
+                p_seen_arr = np.zeros(n)
+                evidence = [0.0] * n
+            self.last_p_pair, self.last_p_h2 = p_pair, p_h2
+            self.bank.update(obs, p_pair.T, p_seen_arr)
+            p_seen = p_seen_arr.tolist()
+            pb, pm = cfg.p_b, cfg.p_m
+            a_post = []
+            for a, s in zip(a_prior, p_seen):
+                a_obs = pb + pm * s                                                               # eq 22
+                on = a * a_obs
+                a_post.append(on / (on + (1.0 - a) * (1.0 - a_obs) + 1e-300))                    # eq 21
+            self.a_post, self.p_exist, self.p_seen = a_post, e_prior, p_seen
             self._lifecycle(evidence)
-        if p_h2.size and p_h2.max() > cfg.new_threshold:
+        else:
+            p_h2 = np.exp(log_h2 - np.logaddexp(log_h0, log_h2))
+            self.last_p_pair, self.last_p_h2 = np.zeros((nq, 0)), p_h2
+        if nq and p_h2.max() > cfg.new_threshold:
             self._create(obs, p_h2)
-        return self._output()
+        if self.ids:
+            self._output(out)
 
     # ----------------------------------------------------------------------------------------------
-    def _lifecycle(self, evidence: np.ndarray) -> None:
+    def _lifecycle(self, evidence: list[float]) -> None:
         cfg = self.cfg
-        self.age += 1
-        self.seen += self.p_seen >= cfg.confirm_level
-        got = evidence >= cfg.evidence_level
-        self.evident += got
-        self.quiet += 1
-        self.quiet *= ~got
+        level, confirm = cfg.confirm_level, cfg.evidence_level
+        self.age = age = [a + 1 for a in self.age]
+        self.seen = seen = [c + (s >= level) for c, s in zip(self.seen, self.p_seen)]
+        got = [e >= confirm for e in evidence]
+        self.evident = evident = [c + g for c, g in zip(self.evident, got)]
+        self.quiet = quiet = [0 if g else c + 1 for c, g in zip(self.quiet, got)]
         # the allowance without evidence grows from delete_time to delete_time_max with the evidence gathered,
         # and back down as the track's speed approaches moving_speed
-        extra = (self.delete_frames_max - self.delete_frames) * np.minimum(self.evident / self.establish_frames, 1.0)
-        if math.isfinite(cfg.moving_speed) and extra.any():
-            extra *= np.clip(1.0 - self.bank.speeds() / cfg.moving_speed, 0.0, 1.0)
-        allowed = self.delete_frames + extra.astype(np.int64)
-        tentative = self.ids < 0
-        if tentative.any():
-            for k in np.flatnonzero(tentative & (self.seen >= self.confirm_frames)):
-                self.ids[k] = self.next_id
-                self.next_id += 1
-            tentative = self.ids < 0
-            drop = np.where(tentative, self.age >= self.probation_frames, self.quiet >= allowed)
-        else:
-            drop = self.quiet >= allowed
-        if drop.any():
-            self._keep(~drop)
+        span, establish = self.delete_frames_max - self.delete_frames, self.establish_frames
+        extra = [span * min(e / establish, 1.0) for e in evident]
+        if math.isfinite(cfg.moving_speed) and any(extra):
+            top = cfg.moving_speed
+            extra = [x * min(max(1.0 - v / top, 0.0), 1.0) for x, v in zip(extra, self.bank.speeds().tolist())]
+        ids, drop = self.ids, []
+        for k, x in enumerate(extra):
+            if ids[k] < 0:
+                if seen[k] >= self.confirm_frames:
+                    ids[k] = self.next_id
+                    self.next_id += 1
+                else:
+                    drop.append(age[k] >= self.probation_frames)
+                    continue
+            drop.append(quiet[k] >= self.delete_frames + int(x))
+        if any(drop):
+            self._keep([not d for d in drop])
 
-    def _keep(self, keep: np.ndarray) -> None:
-        self.bank.remove(keep)
+    def _keep(self, keep: list[bool]) -> None:
+        self.bank.remove(np.array(keep, bool))
         for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet"):
-            setattr(self, name, getattr(self, name)[keep])
+            setattr(self, name, [v for v, k in zip(getattr(self, name), keep) if k])
 
     def _create(self, obs: np.ndarray, p_h2: np.ndarray) -> None:
         cfg = self.cfg
@@ -226,43 +272,33 @@ class TrackerCore:
                 break
             if existing.shape[0] and np.max(existing @ obs[q]) > self._cos_sep:
                 continue
-            free = np.setdiff1d(np.arange(self.slots), self.slot)[0]
+            free = min(set(range(self.slots)).difference(self.slot))
             self.bank.spawn(obs[q])
             p = float(p_h2[q])
-            self.slot = np.append(self.slot, free)
-            self.ids = np.append(self.ids, -1)
-            self.p_exist = np.append(self.p_exist, p)
-            self.p_seen = np.append(self.p_seen, p)
-            self.a_post = np.append(self.a_post, 1.0)
-            self.age = np.append(self.age, 0)
-            self.seen = np.append(self.seen, 1)      # the observation that created it
-            self.evident = np.append(self.evident, 1)
-            self.quiet = np.append(self.quiet, 0)
+            self.slot.append(free)
+            self.ids.append(-1)
+            self.p_exist.append(p)
+            self.p_seen.append(p)
+            self.a_post.append(1.0)
+            self.age.append(0)
+            self.seen.append(1)       # the observation that created it
+            self.evident.append(1)
+            self.quiet.append(0)
             existing = np.concatenate([existing, obs[q][None, :]])
 
-    def _output(self) -> np.ndarray:
-        out = np.zeros((self.slots, 5))
-        out[:, 0] = -1.0
-        confirmed = self.ids >= 0
-        if confirmed.any():
-            rows = self.slot[confirmed]
-            out[rows, 0] = self.ids[confirmed]
-            out[rows, 1:4] = self.bank.positions()[confirmed]
-            out[rows, 4] = self.a_post[confirmed]
-        return out
+    def _output(self, out: np.ndarray) -> None:
+        """Write the confirmed tracks to their slots of ``out`` ``(S, 5)`` (empty slots already set)."""
+        positions = None
+        for k, i in enumerate(self.ids):
+            if i >= 0:
+                if positions is None:
+                    positions = self.bank.positions().tolist()
+                x, y, z = positions[k]
+                out[self.slot[k]] = (i, x, y, z, self.a_post[k])
 
 
-def _valid_observations(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vectors ``(Q', 3)`` and probabilities ``(Q',)`` of the usable potentials of a frame.
+_NO_OBS = np.zeros((0, 3))
+_NO_PROB = np.zeros(0)
+_NO_PAIR = np.zeros((0, 0))
+_NO_OBS.flags.writeable = _NO_PROB.flags.writeable = _NO_PAIR.flags.writeable = False
 
-    Rows with a non-finite value or a (near) zero direction are skipped: localizers may pad with them.
-    Probabilities are clipped to [1e-12, 1 - 1e-12] so that every logarithm stays finite.
-    """
-    frame = np.asarray(frame, np.float64)
-    xyz = frame[:, :3]
-    norm = np.sqrt(np.einsum("qk,qk->q", xyz, xyz))
-    ok = norm > 0.5                      # False for NaN too
-    ok &= np.isfinite(frame[:, 4])
-    if not ok.all():
-        xyz, norm, frame = xyz[ok], norm[ok], frame[ok]
-    return xyz / norm[:, None], np.clip(frame[:, 4], 1e-12, 1.0 - 1e-12)
