@@ -6,7 +6,9 @@ The input is a simulated scene (8 channels, 48 kHz, two speakers by default), th
 ``graphs/manyears.yaml`` with the paper's settings (2562 grid points, Q 4, 500 particles, GSS and
 post-filter).  Beside it, in the same run, the baseline: the same graph with the straightforward
 methods — exhaustive SRP-PHAT search over all grid points and exhaustive enumeration of the
-assignment hypotheses — which is what the reference implementation does.
+assignment hypotheses, in one process — which is what the reference implementation does.  Ours runs
+with the scheduler's default (pipeline stages, one process per core) and in one process, so the gains
+of the algorithms and of the second core show apart.
 """
 
 from __future__ import annotations
@@ -28,12 +30,12 @@ def cpu_seconds() -> float:
     return t.user + t.system
 
 
-def measure(graph: Path, mixture: Path, sets: dict, workdir: Path, repeats: int):
+def measure(graph: Path, mixture: Path, sets: dict, workdir: Path, repeats: int, processes: int | None):
     best = None
     for _ in range(repeats):
         checked = flowears.load(graph, args={"input": str(mixture)}, sets=sets)
         c0 = cpu_seconds()
-        result = flowears.run(checked, output_dir=workdir)
+        result = flowears.run(checked, output_dir=workdir, processes=processes)
         cpu = cpu_seconds() - c0
         if best is None or result.wall_seconds < best[0].wall_seconds:
             best = (result, cpu)
@@ -59,15 +61,17 @@ def main() -> None:
         text = graph.read_text()
         pf_graph = work / "manyears_pf.yaml"
         pf_graph.write_text(re.sub(r"\{type: track\.Kalman\}", "{type: track.ParticleFilter, particles: 500}", text))
-        configs = [("flowears, graph defaults (Kalman tracker)", graph, {}),
-                   ("flowears, particle filter of 500 particles (the paper's)", pf_graph, {})]
+        # processes None: the scheduler's default (one pipeline stage per core); 1: everything in one process.
+        configs = [("flowears, graph defaults (Kalman tracker)", graph, {}, None),
+                   ("flowears, particle filter of 500 particles (the paper's)", pf_graph, {}, None),
+                   ("flowears, particle filter of 500 particles, one process", pf_graph, {}, 1)]
         if not ns.no_baseline:
-            configs.append(("baseline: particle filter, exhaustive search and enumeration", pf_graph,
-                            {"loc.method": "exhaustive", "track.assignment": "exhaustive"}))
-        for name, g, sets in configs:
-            result, cpu = measure(g, mixture, sets, work / "run", ns.repeats)
+            configs.append(("baseline: particle filter, exhaustive search and enumeration, one process", pf_graph,
+                            {"loc.method": "exhaustive", "track.assignment": "exhaustive"}, 1))
+        for name, g, sets, processes in configs:
+            result, cpu = measure(g, mixture, sets, work / "run", ns.repeats, processes)
             audio = result.audio_seconds
-            print(f"\n{name}")
+            print(f"\n{name} [{len(result.stages)} process{'es' if len(result.stages) > 1 else ''}]")
             print(f"  {audio:.1f} s of audio: wall {result.wall_seconds:.2f} s (real-time factor "
                   f"{result.real_time_factor:.3f}), CPU {cpu:.2f} s ({cpu / audio:.3f} CPU-s per s of audio)")
             print("  " + result.profile_table().replace("\n", "\n  "))

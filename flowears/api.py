@@ -50,7 +50,7 @@ def check(graph: str | Path, args: dict[str, Any] | None = None,
 def run(graph: str | Path | CheckedGraph, args: dict[str, Any] | None = None,
         sets: dict[str, Any] | None = None, taps: list[str] | tuple[str, ...] = (), batch: int = 64,
         output_dir: str | Path = ".", progress: bool | None = False, tap_file: str | Path | None = None,
-        max_frames: int | None = None, stream: Any = None, threads: int | None = None) -> RunResult:
+        max_frames: int | None = None, stream: Any = None, processes: int | None = None) -> RunResult:
     """Load, check and run a graph; return its :class:`~flowears.scheduler.RunResult` with the taps.
 
     Parameters
@@ -69,15 +69,15 @@ def run(graph: str | Path | CheckedGraph, args: dict[str, Any] | None = None,
         Also save the taps to this ``.npz``.
     max_frames : int, optional
         Stop after this many frames.
-    threads : int, optional
-        Worker threads for file inputs, pipelined over batches (results do not depend on it);
-        default one per core, at most 4.  Live runs always use one.
+    processes : int, optional
+        Pipeline stages for file inputs, one process each (results do not depend on it); default one
+        per core, at most 4.  Live runs always use one.
     """
     checked = graph if isinstance(graph, CheckedGraph) else load(graph, args, sets)
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     options = RunOptions(batch=batch, taps=list(taps), output_dir=out, progress=progress, stream=stream,
-                         max_frames=max_frames, threads=threads)
+                         max_frames=max_frames, processes=processes)
     result = Scheduler(checked, options).run()
     if tap_file is not None:
         save_taps(result.taps, tap_file)

@@ -83,6 +83,10 @@ class Block:
     outputs: ClassVar[dict[str, Out]] = {}
     params: ClassVar[dict[str, Param]] = {}
     type_name: ClassVar[str] = ""
+    # Relative CPU time per frame at typical settings (a window-and-FFT is about 1): the scheduler
+    # balances the pipeline stages of a multi-process run with it (flowears.stages).  Only speed
+    # depends on it, never results.
+    cost: ClassVar[float] = 1.0
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

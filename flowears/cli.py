@@ -67,7 +67,7 @@ def cmd_run(ns: argparse.Namespace) -> int:
     try:
         result = api.run(checked, taps=ns.tap or [], batch=ns.batch, output_dir=outdir,
                          progress=None if not ns.quiet else False, tap_file=tap_file, max_frames=max_frames,
-                         threads=ns.threads)
+                         processes=ns.processes)
     except RunError as exc:
         print(f"flowears: error: {exc}", file=sys.stderr)
         return 1
@@ -210,8 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record a port's frames to the taps file (repeatable)")
     p.add_argument("--tap-file", help="where to save taps (default: OUTDIR/taps.npz)")
     p.add_argument("--batch", type=int, default=64, help="frames per block call for files (default 64)")
-    p.add_argument("--threads", type=int, metavar="N",
-                   help="worker threads for file inputs, pipelined over batches; results do not depend on it "
+    p.add_argument("--processes", type=int, metavar="N",
+                   help="pipeline stages for file inputs, one process each; results do not depend on it "
                         "(default: one per core, at most 4; live runs use one)")
     p.add_argument("--profile", action="store_true", help="print time per block and the real-time factor")
     p.add_argument("--seconds", type=float, help="stop after this many seconds of input")

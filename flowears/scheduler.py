@@ -1,23 +1,26 @@
 """The scheduler: runs a checked graph frame-synchronously, in topological order.
 
 Each step reads a batch of up to ``batch`` frames from the sources and hands
-every block that batch once.  File runs spread the blocks over worker threads,
-pipelined over batches (each block still sees its batches in order, one call at a
-time, so results do not depend on the thread count); live runs use one thread.  At the end of input it feeds zero frames until the
-longest processing delay has drained, so sinks can write every input sample, and
-then stops every block.  Ctrl-C finishes the current batch and stops the same way,
-so every output file is complete and valid.
+every block that batch once.  File runs cut the blocks into pipeline stages, one
+process per core (:mod:`flowears.stages`); each block still sees its batches in
+order, so results do not depend on the process count.  Live runs use one process.
+At the end of input it feeds zero frames until the longest processing delay has
+drained, so sinks can write every input sample, and then stops every block.
+Ctrl-C finishes the current batch and stops the same way, so every output file is
+complete and valid.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 import signal
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +30,7 @@ from flowears.block import BlockError, Clock, RunContext, Source
 from flowears.check import CheckedGraph
 from flowears.diagnostics import did_you_mean
 from flowears.progress import LiveMonitor, Progress
+from flowears.stages import BatchHeader, StagePlan, StageProcess, fork_available, plan_stages, send
 
 LIVE_CATCH_UP = 16  # hops a live source may hand over at once when processing fell behind
 
@@ -59,9 +63,11 @@ class RunResult:
         Input duration and the run's wall-clock time (after every block started).
     setup_seconds : float
         Time the blocks' ``start`` took (tables, files), not counted in the real-time factor.
-    threads : int
-        Worker threads the blocks ran on.  With one, ``profile`` holds wall-clock seconds; with more,
-        CPU seconds of each block's calls (wall time would count the waits for the other threads).
+    stages : list of list of str
+        The blocks of each pipeline stage (one process each; one stage: everything in one process).
+        Block times in ``profile`` are wall-clock seconds inside the block's own process; with
+        several stages they add up to more than the run's wall time, and ``"(scheduler)"`` holds
+        the main process's time outside its blocks, waits for the next stage included.
     profile : dict of str to BlockProfile
         Time per block; ``"(scheduler)"`` holds the scheduler's own time.
     interrupted : bool
@@ -80,7 +86,7 @@ class RunResult:
     live: dict | None = None
     sample_rate: float | None = None
     setup_seconds: float = 0.0
-    threads: int = 1
+    stages: list[list[str]] = field(default_factory=list)
 
     @property
     def real_time_factor(self) -> float:
@@ -100,9 +106,9 @@ class RunResult:
                     f"{self.real_time_factor:>8.4f}")
         rows.append(f"{self.audio_seconds:.2f} s of audio in {self.wall_seconds:.2f} s: real-time factor "
                     f"{self.real_time_factor:.4f} (start-up {self.setup_seconds:.2f} s not counted)")
-        if self.threads > 1:
-            rows.append(f"blocks ran on {self.threads} threads, pipelined over batches: block times are CPU "
-                        f"seconds ({total:.2f} s in all), the total is wall-clock time")
+        if len(self.stages) > 1:
+            rows.append(f"{len(self.stages)} processes, pipelined over batches (block times add up to more than "
+                        f"the wall time): " + " | ".join(", ".join(stage) for stage in self.stages))
         return "\n".join(rows)
 
 
@@ -117,7 +123,7 @@ class RunOptions:
     stream: Any = None
     live_report_every: float = 2.0
     max_frames: int | None = None
-    threads: int | None = None  # worker threads for file runs; None: one per core, at most 4
+    processes: int | None = None  # pipeline stages for file runs; None: one per core, at most 4
 
 
 class Scheduler:
@@ -143,12 +149,12 @@ class Scheduler:
         if not self.sources:
             raise RunError("the graph has no source block (a block without inputs, such as io.FileSource)")
         self.live = any(getattr(checked.blocks[s], "live", False) for s in self.sources)
-        threads = self.opt.threads if self.opt.threads is not None else min(os.cpu_count() or 1, 4)
-        if threads < 1:
-            raise RunError(f"threads must be at least 1, got {threads}")
-        # Live runs stay sequential: each hop goes through the whole graph before the next is read,
+        processes = self.opt.processes if self.opt.processes is not None else min(os.cpu_count() or 1, 4)
+        if processes < 1:
+            raise RunError(f"processes must be at least 1, got {processes}")
+        # Live runs stay in one process: each hop goes through the whole graph before the next is read,
         # which keeps latency at one hop and the per-hop report meaningful.
-        self.threads = 1 if self.live else threads
+        self.processes = 1 if self.live else processes
         first = checked.out_specs[self.sources[0]]
         meta = next(iter(first.values())).meta
         self.hop = meta.hop or 1
@@ -193,6 +199,28 @@ class Scheduler:
               "(Ctrl-C again to stop at once)", file=sys.stderr)
 
     # ------------------------------------------------------------------- run
+    def _start_block(self, b: str, report: Any) -> None:
+        g = self.g
+        block = g.blocks[b]
+        ctx = RunContext(b, g.in_meta.get(b, {}), {p: s.meta for p, s in g.out_specs[b].items()}, g.sizes[b],
+                         g.graph.seed, Path(self.opt.output_dir), self.clock, report=report,
+                         input_kinds={p: g.out_specs[e.src][e.src_port].kind for p, e in g.in_edges[b].items()})
+        block.ctx = ctx
+        try:
+            block.start(ctx)
+        except (BlockError, ValueError, OSError) as exc:
+            raise RunError(f"block {b!r} ({block.type_name}) could not start: {exc}") from None
+
+    def _plan(self) -> StagePlan | None:
+        """The stages of a multi-process run, or None to run everything here."""
+        if self.processes < 2 or len(self.workers) < 2 or not fork_available():
+            return None
+        if any(hasattr(self.g.blocks[b], "status") for b in self.workers):
+            return None  # a sound-card sink (a file played to a device) stays with the run's report
+        costs = {b: float(getattr(self.g.blocks[b], "cost", 1.0)) for b in self.workers}
+        plan = plan_stages(self.workers, self._wiring, costs, self.processes, self._taps)
+        return plan if len(plan.blocks) > 1 else None
+
     def run(self) -> RunResult:
         g, opt = self.g, self.opt
         result = RunResult(sample_rate=self.sample_rate)
@@ -205,43 +233,62 @@ class Scheduler:
         # Live: ask for up to LIVE_CATCH_UP hops; a source that keeps up returns one (lowest latency), one that
         # fell behind returns what has piled up, so the graph catches up at batch efficiency.
         batch = min(opt.batch, LIVE_CATCH_UP) if self.live else opt.batch
+        plan = self._plan()
+        local = [b for b in g.order if plan is None or b in self.sources or b in plan.blocks[0]]
+        stages: list[StageProcess] = []
+        first = None
         started: list[str] = []
         old_handler = None
         if threading.current_thread() is threading.main_thread():
             old_handler = signal.signal(signal.SIGINT, self._on_sigint)
         t_setup = time.perf_counter()
         t_start = t_setup
-        cpu_start = time.thread_time()
         self._drain = self.drain_frames
         self._frames_read = 0
+        failure: BaseException | None = None
         try:
-            for b in g.order:
-                block = g.blocks[b]
-                ctx = RunContext(b, g.in_meta.get(b, {}),
-                                 {p: s.meta for p, s in g.out_specs[b].items()}, g.sizes[b], g.graph.seed,
-                                 Path(opt.output_dir), self.clock, report=monitor or progress,
-                                 input_kinds={p: g.out_specs[e.src][e.src_port].kind
-                                              for p, e in g.in_edges[b].items()})
-                block.ctx = ctx
-                try:
-                    block.start(ctx)
-                except (BlockError, ValueError, OSError) as exc:
-                    raise RunError(f"block {b!r} ({block.type_name}) could not start: {exc}") from None
+            if plan is not None:
+                # Fork the later stages before anything starts here: each process opens only its own files.
+                inbox, first = multiprocessing.Pipe(duplex=False)
+                for index in range(1, len(plan.blocks)):
+                    stage = StageProcess(index, plan, inbox, self._stage_step, partial(self._start_block,
+                                         report=progress), lambda b: self.g.blocks[b].stop(), self._taps, self.clock)
+                    stage.launch()
+                    stages.append(stage)
+                    inbox = stage.next_inbox
+            for b in local:
+                self._start_block(b, monitor or progress)
                 started.append(b)
             t_start = time.perf_counter()
-            cpu_start = time.thread_time()
             result.setup_seconds = t_start - t_setup
-            if self.threads > 1:
-                self._loop_pipelined(batch, profile, tapped, progress, t_start)
+            if plan is not None:
+                self._loop_staged(batch, profile, tapped, progress, t_start, plan, first, stages)
             else:
                 self._loop_sequential(batch, profile, tapped, progress, monitor, t_start)
             result.interrupted = self._interrupt
         except KeyboardInterrupt:
             result.interrupted = True
+        except BaseException as exc:
+            failure = exc
         finally:
             if old_handler is not None:
                 signal.signal(signal.SIGINT, old_handler)
             errors = []
+            stage_error = None
+            if first is not None:
+                try:
+                    send(first, ("end",) if failure is None else ("abort",))
+                except (BrokenPipeError, OSError):
+                    pass
+                for stage in stages:
+                    report = stage.finish()
+                    stage_error = stage_error or report.error
+                    errors.extend(report.stop_errors)
+                    for b, (seconds, calls) in report.profile.items():
+                        profile[b] = BlockProfile(seconds, calls)
+                    for tap, arrays in report.taps.items():
+                        tapped[tap] = arrays
+                first.close()
             for b in started:
                 try:
                     g.blocks[b].stop()
@@ -253,19 +300,23 @@ class Scheduler:
             result.input_samples = self.clock.input_samples
             result.audio_seconds = self.clock.input_samples / self.sample_rate if self.sample_rate else 0.0
             result.taps = {t: np.concatenate(v, axis=0) if v else np.zeros((0,)) for t, v in tapped.items()}
-            if self.threads > 1:
-                # Blocks were timed in CPU seconds of their worker thread; the scheduler's own share is
-                # the CPU the main thread spent outside the sources (reading is timed per source).
-                loop = time.thread_time() - cpu_start - sum(profile[s].seconds for s in self.sources)
-            else:
-                loop = result.wall_seconds - sum(p.seconds for p in profile.values())
-            result.threads = self.threads
-            result.profile = {**profile, "(scheduler)": BlockProfile(max(loop, 0.0), self.clock.frames and 1)}
+            here = sum(profile[b].seconds for b in local)
+            result.stages = [list(stage) for stage in plan.blocks] if plan is not None else [list(self.workers)]
+            result.profile = {**profile, "(scheduler)": BlockProfile(max(result.wall_seconds - here, 0.0),
+                                                                      self.clock.frames and 1)}
             if monitor is not None:
                 result.live = monitor.final(self._reporters())
             if errors:
                 print("flowears: " + "\n".join(errors), file=sys.stderr)
+        if failure is not None:
+            raise failure
+        if stage_error is not None:
+            raise RunError(stage_error)
         return result
+
+    def _stage_step(self, b: str, outputs: dict, header: BatchHeader) -> None:
+        """One block on one batch inside a forked stage (timed there)."""
+        self._call(b, outputs, header.n, header.frames, BlockProfile())
 
     def _next_batch(self, batch: int, profile: dict) -> tuple[int, dict[str, dict[str, np.ndarray]]] | None:
         """Read the sources' next batch, or the zero frames of the drain; None when the run is over."""
@@ -304,7 +355,7 @@ class Scheduler:
 
     def _loop_sequential(self, batch: int, profile: dict, tapped: dict, progress: Progress,
                          monitor: LiveMonitor | None, t_start: float) -> None:
-        """Every block in topological order on one batch, then the next batch (live runs, ``threads=1``)."""
+        """Every block in topological order on one batch, then the next batch (live runs, ``processes=1``)."""
         while True:
             t_wait = time.perf_counter()
             got = self._next_batch(batch, profile)
@@ -321,107 +372,32 @@ class Scheduler:
                 monitor.hop_done(n, time.perf_counter() - t_ready, t_ready - t_wait, self._reporters())
             progress.update(self.clock.frames, time.perf_counter() - t_start)
 
-    def _loop_pipelined(self, batch: int, profile: dict, tapped: dict, progress: Progress,
-                        t_start: float) -> None:
-        """Blocks on ``threads`` worker threads, pipelined over batches.
-
-        Block ``b`` takes batch ``k`` once every block feeding it has finished batch ``k`` and ``b``
-        itself has finished batch ``k - 1``: each block still sees its batches in order, one call at
-        a time, so the results are those of the sequential loop, bit for bit.  Different blocks work
-        on different batches at once; numpy releases the interpreter lock in its array loops, FFTs
-        and linear algebra, which is where the graph spends its time.  The main thread reads the
-        sources, keeping at most ``2 * threads`` batches in flight.
-        """
-        order = self.workers
-        upstream = {b: sorted({src for _, src, _ in self._wiring[b] if src in order}, key=order.index)
-                    for b in order}
-        done = {b: 0 for b in order}          # batches each block has finished
-        busy: set[str] = set()
-        batches: dict[int, tuple[int, int, dict]] = {}  # k -> (frames, first frame, outputs)
-        state = {"read": 0, "finished": 0, "error": None, "stop": False}
-        lock = threading.Condition()
-        in_flight = 2 * self.threads
-
-        def next_task() -> tuple[str, int] | None:
-            # Oldest batch first, then topological order: keeps memory bounded and sinks current.
-            for b in order:
-                k = done[b]
-                if b in busy or k >= state["read"]:
-                    continue
-                if all(done[u] > k for u in upstream[b]):
-                    return b, k
-            return None
-
-        def work() -> None:
-            with lock:
-                while True:
-                    task = None if state["stop"] else next_task()
-                    if task is None:
-                        if state["stop"]:
-                            return
-                        lock.wait()
-                        continue
-                    b, k = task
-                    busy.add(b)
-                    n, first, outputs = batches[k]
-                    lock.release()
-                    try:
-                        self._call(b, outputs, n, first, profile[b], clock=time.thread_time)
-                        failed = None
-                    except BaseException as exc:  # handed to the main thread, which raises it
-                        failed = exc
-                    finally:
-                        lock.acquire()
-                    busy.discard(b)
-                    if failed is not None:
-                        if state["error"] is None:
-                            state["error"] = failed
-                        state["stop"] = True
-                    else:
-                        done[b] = k + 1
-                    lock.notify_all()
-
-        threads = [threading.Thread(target=work, name=f"flowears-worker-{i}", daemon=True)
-                   for i in range(self.threads)]
-        for t in threads:
-            t.start()
-        try:
-            exhausted = False
-            while True:
-                with lock:
-                    # Retire finished batches in order: taps, frame count, progress.
-                    while state["finished"] < state["read"] and all(
-                            done[b] > state["finished"] for b in order):
-                        k = state["finished"]
-                        n, _, outputs = batches.pop(k)
-                        for tap, (b, port) in self._taps.items():
-                            tapped[tap].append(np.array(outputs[b][port]))
-                        self.clock.frames += n
-                        state["finished"] = k + 1
-                    if state["error"] is not None:
-                        break
-                    if exhausted and state["finished"] == state["read"]:
-                        break
-                    if exhausted or state["read"] - state["finished"] >= in_flight:
-                        lock.wait(0.1)  # a timeout, so that Ctrl-C is seen while waiting
-                        continue
-                progress.update(self.clock.frames, time.perf_counter() - t_start)
-                got = self._next_batch(batch, profile)
-                with lock:
-                    if got is None:
-                        exhausted = True
-                    else:
-                        batches[state["read"]] = (got[0], self._frames_read - got[0], got[1])
-                        state["read"] += 1
-                        lock.notify_all()
-        finally:
-            with lock:
-                state["stop"] = True
-                lock.notify_all()
-            for t in threads:
-                t.join()
-        if state["error"] is not None:
-            raise state["error"]
+    def _loop_staged(self, batch: int, profile: dict, tapped: dict, progress: Progress, t_start: float,
+                     plan: StagePlan, first: Any, stages: list[StageProcess]) -> None:
+        """Run stage 0 here and send each batch down the pipeline of forked stages (:mod:`flowears.stages`)."""
+        here = set(self.sources) | set(plan.blocks[0])
+        local_taps = {t: bp for t, bp in self._taps.items() if bp[0] in here}
+        needs = plan.needs[1]
+        while True:
+            got = self._next_batch(batch, profile)
+            if got is None:
+                return
+            n, outputs = got
+            header = BatchHeader(self.clock.frames, n, self.clock.input_samples, self.clock.finished_input)
+            for b in plan.blocks[0]:
+                self._call(b, outputs, n, self.clock.frames, profile[b])
+            for tap, (b, port) in local_taps.items():
+                tapped[tap].append(np.array(outputs[b][port]))
+            for stage in stages:
+                error = stage.poll_error()
+                if error:
+                    raise RunError(error)
+            try:
+                send(first, ("batch", header, {key: outputs[key[0]][key[1]] for key in needs}))
+            except (BrokenPipeError, OSError):
+                raise RunError(stages[0].poll_error() or "the process of stage 1 stopped reading") from None
+            self.clock.frames += n
+            progress.update(self.clock.frames, time.perf_counter() - t_start)
 
     def _reporters(self) -> list:
         """Blocks with a ``status()`` for the live report: sound-card sources and sinks."""

@@ -1,10 +1,10 @@
-"""The pipelined scheduler (blocks on worker threads): same results as one thread, order, errors, limits."""
+"""The staged scheduler (pipeline stages in forked processes): same results as one process, errors, limits."""
 
 from __future__ import annotations
 
 import json
+import multiprocessing
 import textwrap
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -17,14 +17,14 @@ from flowears.scheduler import RunError
 ROOT = Path(__file__).resolve().parents[2]
 
 RECORDER = '''
-import json, threading, time
+import json, os, time
 import numpy as np
 from flowears import Block, In, Out, Param
 from flowears.ports import Samples
 
 
 class Recorder(Block):
-    """Passes samples through, recording when and on which thread each call ran."""
+    """Passes samples through, recording when and in which process each call ran."""
 
     samples = In(Samples("M", "H"))
     out = Out(Samples("M", "H"))
@@ -33,7 +33,7 @@ class Recorder(Block):
 
     def start(self, ctx):
         self._frame = 0
-        self._calls = []  # (first sample value, thread name, entered, left)
+        self._calls = []  # (first sample value, process id, entered, left)
 
     def process(self, samples):
         entered = time.perf_counter()
@@ -42,7 +42,7 @@ class Recorder(Block):
         time.sleep(self.work)
         self._frame += samples.shape[0]
         first = float(samples[0, 0, 0]) if samples.shape[0] else None
-        self._calls.append((first, threading.current_thread().name, entered, time.perf_counter()))
+        self._calls.append((first, os.getpid(), entered, time.perf_counter()))
         return {"out": samples * np.float32(0.5)}
 
     def stop(self):
@@ -76,21 +76,21 @@ def _chain_graph(tmp_path: Path, extra_a: str = "", extra_b: str = "") -> Path:
     return g
 
 
-def test_threads_give_bit_identical_outputs_on_the_manyears_graph(tmp_path):
+def test_processes_give_bit_identical_outputs_on_the_manyears_graph(tmp_path):
     outputs = {}
-    for threads in (1, 2, 3):
-        out = tmp_path / f"t{threads}"
+    for processes in (1, 2, 3):
+        out = tmp_path / f"p{processes}"
         result = flowears.run(ROOT / "graphs" / "manyears.yaml", output_dir=out, batch=16, max_frames=240,
-                              threads=threads, taps=["loc.potentials", "track.tracks", "post.postfiltered"])
-        assert result.threads == threads and result.frames >= 240
+                              processes=processes, taps=["loc.potentials", "track.tracks", "post.postfiltered"])
+        assert len(result.stages) == processes and result.frames >= 240
         wavs = {p.relative_to(out).as_posix(): sf.read(p, dtype="float32")[0] for p in sorted(out.rglob("*.wav"))}
         assert wavs, "the graph wrote no WAV file"
-        outputs[threads] = ((out / "tracks.jsonl").read_text(), (out / "potentials.jsonl").read_text(), wavs,
+        outputs[processes] = ((out / "tracks.jsonl").read_text(), (out / "potentials.jsonl").read_text(), wavs,
                             result.taps)
     base = outputs[1]
-    for threads in (2, 3):
-        got = outputs[threads]
-        assert got[0] == base[0] and got[1] == base[1], f"JSONL differs with {threads} threads"
+    for processes in (2, 3):
+        got = outputs[processes]
+        assert got[0] == base[0] and got[1] == base[1], f"JSONL differs with {processes} processes"
         assert got[2].keys() == base[2].keys()
         for name in base[2]:
             np.testing.assert_array_equal(got[2][name], base[2][name], err_msg=name)
@@ -98,11 +98,12 @@ def test_threads_give_bit_identical_outputs_on_the_manyears_graph(tmp_path):
             np.testing.assert_array_equal(got[3][tap], base[3][tap], err_msg=tap)
 
 
-def test_each_block_sees_its_batches_in_order_one_call_at_a_time(tmp_path):
+def test_each_block_sees_its_batches_in_order_in_its_own_process(tmp_path):
     _ramp_wav(tmp_path / "in.wav", hops=96)
     graph = _chain_graph(tmp_path, extra_a=", work: 0.002", extra_b=", work: 0.002")
-    flowears.run(graph, output_dir=tmp_path, batch=8, threads=3)
-    names = set()
+    result = flowears.run(graph, output_dir=tmp_path, batch=8, processes=3)
+    assert len(result.stages) == 3
+    pids = set()
     for block in ("a", "b", "c"):
         mine = [c for c in json.loads((tmp_path / f"calls_{block}.json").read_text()) if c[0] is not None]
         firsts = [c[0] for c in mine]
@@ -110,36 +111,59 @@ def test_each_block_sees_its_batches_in_order_one_call_at_a_time(tmp_path):
         assert firsts == sorted(firsts) and len(firsts) == len(set(firsts)), f"{block} got batches out of order"
         for earlier, later in zip(mine, mine[1:]):
             assert later[2] >= earlier[3], f"two calls of {block} overlapped"
-        names.update(c[1] for c in mine)
-    assert len(names) >= 2, "the blocks all ran on one thread"
+        pids.update(c[1] for c in mine)
+    assert len(pids) >= 2, "the blocks all ran in one process"
     y, _ = sf.read(tmp_path / "c.wav", dtype="float32")
     x, _ = sf.read(tmp_path / "in.wav", dtype="float32")
     np.testing.assert_array_equal(y, x * np.float32(0.25))
 
 
-def test_a_failing_block_is_named_and_the_outputs_stay_valid(tmp_path):
+@pytest.mark.parametrize("failing", ["a", "b"])  # in the first stage (main process), in a later one
+def test_a_failing_block_is_named_and_the_outputs_stay_valid(tmp_path, failing):
     _ramp_wav(tmp_path / "in.wav", hops=200)
-    graph = _chain_graph(tmp_path, extra_b=", fail_at: 100")
-    with pytest.raises(RunError, match=r"block 'b' \(\./recorder\.py:Recorder\) failed at frame 96: asked to fail"):
-        flowears.run(graph, output_dir=tmp_path, batch=16, threads=2)
-    y, rate = sf.read(tmp_path / "b.wav", dtype="float32")  # closed properly: readable, whole batches
-    assert rate == 16000 and y.shape[0] % 128 == 0 and y.shape[0] <= 96 * 128
+    graph = _chain_graph(tmp_path, **{f"extra_{failing}": ", fail_at: 100"})
+    message = rf"block '{failing}' \(\./recorder\.py:Recorder\) failed at frame 96: asked to fail"
+    with pytest.raises(RunError, match=message):
+        flowears.run(graph, output_dir=tmp_path, batch=16, processes=3)
+    for sink in ("b.wav", "c.wav"):  # closed properly in whichever process wrote them: readable, whole batches
+        y, rate = sf.read(tmp_path / sink, dtype="float32")
+        assert rate == 16000 and y.shape[0] % 128 == 0 and y.shape[0] <= 96 * 128
 
 
-def test_max_frames_and_thread_count_checks(tmp_path):
-    _ramp_wav(tmp_path / "in.wav", hops=200)
+def test_max_frames_taps_and_process_count_checks(tmp_path):
+    x = _ramp_wav(tmp_path / "in.wav", hops=200)
     graph = _chain_graph(tmp_path)
-    result = flowears.run(graph, output_dir=tmp_path, batch=16, threads=2, max_frames=50)
+    result = flowears.run(graph, output_dir=tmp_path, batch=16, processes=2, max_frames=50,
+                          taps=["a.out", "c.out"])
     assert result.frames == 50
     assert sf.read(tmp_path / "c.wav")[0].shape[0] == 50 * 128
-    assert "blocks ran on 2 threads" in result.profile_table()
-    with pytest.raises(RunError, match="threads must be at least 1"):
-        flowears.run(graph, output_dir=tmp_path, threads=0)
+    assert "2 processes, pipelined over batches" in result.profile_table()
+    expected = x[:50 * 128].reshape(50, 128, 2).transpose(0, 2, 1) * np.float32(0.5)
+    np.testing.assert_array_equal(result.taps["a.out"], expected)
+    np.testing.assert_array_equal(result.taps["c.out"], expected * np.float32(0.5))
+    with pytest.raises(RunError, match="processes must be at least 1"):
+        flowears.run(graph, output_dir=tmp_path, processes=0)
 
 
-def test_no_worker_thread_outlives_the_run(tmp_path):
+def test_no_stage_process_outlives_the_run(tmp_path):
     _ramp_wav(tmp_path / "in.wav", hops=64)
-    graph = _chain_graph(tmp_path, extra_a=", fail_at: 30")
-    with pytest.raises(RunError):
-        flowears.run(graph, output_dir=tmp_path, batch=4, threads=4)
-    assert not [t for t in threading.enumerate() if t.name.startswith("flowears-worker")]
+    for extra in ("", ", fail_at: 30"):
+        graph = _chain_graph(tmp_path, extra_b=extra)
+        try:
+            flowears.run(graph, output_dir=tmp_path, batch=4, processes=4)
+        except RunError:
+            assert extra
+        assert not multiprocessing.active_children()
+
+
+def test_partition_balances_the_largest_stage():
+    from flowears.stages import partition
+
+    assert partition([1, 1, 1, 1], 2) == [0, 2]
+    assert partition([6, 1, 1, 1, 1, 1, 1], 2) == [0, 1]
+    assert partition([1, 1, 8, 1, 1], 3) in ([0, 2, 3], [0, 1, 3], [0, 2, 4])
+    assert partition([3.0], 4) == [0]
+    costs = [0.5, 0.5, 0.5, 6.3, 0.5, 5.0, 3.3, 2.5, 0.3, 0.4, 0.3, 0.4, 0.2]
+    starts = partition(costs, 2)
+    worst = max(sum(costs[:starts[1]]), sum(costs[starts[1]:]))
+    assert worst == min(max(sum(costs[:c]), sum(costs[c:])) for c in range(1, len(costs)))

@@ -1,0 +1,283 @@
+"""Running a graph's blocks in several processes, one pipeline stage each.
+
+The interpreter lock keeps a Python process on one core: threads gained nothing on the ManyEars
+graph (measured: the same wall time, 50 % more CPU), because its blocks make many small numpy
+calls, each one a hand-over of the lock.  Processes do not share that lock.  The blocks, in
+topological order, are cut into consecutive *stages* of about equal cost (:func:`partition`, from
+each block's ``cost`` hint); the main process reads the sources and runs the first stage, and each
+later stage runs in a forked process that receives, for every batch, the arrays its blocks need
+from earlier stages, and passes on what later stages need.  While stage 2 works on batch k,
+stage 1 works on batch k + 1.  Each block runs in one process, on its batches in order, so results
+are bit-identical to one process.
+
+A stage's blocks are started in the process that runs them (files are opened there) and stopped
+there, also after an error or Ctrl-C, so every output file ends complete.  Forked stages ignore
+SIGINT: the main process decides when input stops, drains the pipeline and sends the end.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import pickle
+import signal
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+Arrays = dict[tuple[str, str], np.ndarray]
+
+
+def partition(costs: list[float], parts: int) -> list[int]:
+    """Cut a sequence of block costs into ``parts`` consecutive stages of balanced cost.
+
+    Parameters
+    ----------
+    costs : list of float
+        Cost of each block, in the order they run (relative units).
+    parts : int
+        Number of stages wanted; fewer come back when there are fewer blocks.
+
+    Returns
+    -------
+    list of int
+        Start index of each stage (the first is 0), chosen to minimise the largest stage's cost
+        (exact, by dynamic programming over the cut positions).
+    """
+    n = len(costs)
+    parts = max(1, min(parts, n))
+    prefix = np.concatenate([[0.0], np.cumsum(costs)])
+    # best[k][i]: the smallest largest-stage cost of cutting costs[:i] into k stages; cut[k][i]: last start.
+    best = np.full((parts + 1, n + 1), np.inf)
+    cut = np.zeros((parts + 1, n + 1), int)
+    best[0][0] = 0.0
+    for k in range(1, parts + 1):
+        for i in range(k, n + 1):
+            for j in range(k - 1, i):
+                value = max(best[k - 1][j], prefix[i] - prefix[j])
+                if value < best[k][i] - 1e-12:
+                    best[k][i], cut[k][i] = value, j
+    starts, i = [], n
+    for k in range(parts, 0, -1):
+        i = cut[k][i]
+        starts.append(int(i))
+    return sorted(starts)
+
+
+@dataclass
+class StagePlan:
+    """Which blocks each stage runs and which arrays flow into each stage.
+
+    Attributes
+    ----------
+    blocks : list of list of str
+        Block ids per stage, in topological order; stage 0 runs in the main process.
+    needs : list of set of (str, str)
+        For stage ``i >= 1``: the ``(block, port)`` outputs produced before stage ``i`` that stage
+        ``i`` or a later one reads (stage ``i - 1`` sends them with each batch).
+    """
+
+    blocks: list[list[str]]
+    needs: list[set[tuple[str, str]]] = field(default_factory=list)
+
+
+def plan_stages(workers: list[str], wiring: dict[str, list[tuple[str, str, str]]], costs: dict[str, float],
+                parts: int, taps: dict[str, tuple[str, str]]) -> StagePlan:
+    """Cut ``workers`` (topological order) into stages; see :class:`StagePlan`."""
+    starts = partition([costs[b] for b in workers], parts)
+    bounds = starts + [len(workers)]
+    blocks = [workers[a:b] for a, b in zip(bounds, bounds[1:])]
+    stage_of = {b: i for i, stage in enumerate(blocks) for b in stage}
+    needs: list[set[tuple[str, str]]] = [set() for _ in blocks]
+    for b, inputs in wiring.items():
+        if b not in stage_of:
+            continue
+        for _, src, port in inputs:
+            produced = stage_of.get(src, -1)  # sources: read by the main process, before stage 0
+            for i in range(produced + 1, stage_of[b] + 1):
+                if i >= 1:
+                    needs[i].add((src, port))
+    return StagePlan(blocks, needs)
+
+
+@dataclass
+class BatchHeader:
+    """The clock as it stood when a batch was read, so every stage's blocks see what one process would."""
+
+    frames: int            # frames before this batch
+    n: int                 # frames in this batch
+    input_samples: int
+    finished_input: bool
+
+
+@dataclass
+class StageReport:
+    """What a forked stage sends back when it ends."""
+
+    profile: dict[str, tuple[float, int]] = field(default_factory=dict)
+    taps: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    error: str | None = None
+    stop_errors: list[str] = field(default_factory=list)
+
+
+class StageProcess:
+    """A forked process running one stage: receives batches from the stage before, sends on.
+
+    Parameters
+    ----------
+    index : int
+        Stage number (1 and up).
+    plan : StagePlan
+    inbox : Connection
+        Where batches arrive (the previous stage's outbox).
+    step : callable
+        ``step(block_id, outputs, header)`` runs one block on one batch, storing into ``outputs``;
+        raises ``RuntimeError`` subclasses with a message for the user.
+    start, stop : callable
+        ``start(block_id)`` and ``stop(block_id)`` of one block in this process.
+    taps : dict of str to (str, str)
+        The run's taps; this stage records those produced by its blocks.
+    """
+
+    def __init__(self, index: int, plan: StagePlan, inbox: Connection, step: Callable, start: Callable,
+                 stop: Callable, taps: dict[str, tuple[str, str]], clock: Any) -> None:
+        self.index, self.plan, self.inbox = index, plan, inbox
+        self.step, self.start_block, self.stop_block, self.clock = step, start, stop, clock
+        self.taps = {t: bp for t, bp in taps.items() if bp[0] in plan.blocks[index]}
+        self.last = index == len(plan.blocks) - 1
+        self.outbox: Connection | None = None       # this stage's sending end, used in its process
+        self.next_inbox: Connection | None = None   # the receiving end, for the next stage
+        if not self.last:
+            self.next_inbox, self.outbox = multiprocessing.Pipe(duplex=False)
+        self.results_recv, self.results_send = multiprocessing.Pipe(duplex=False)
+        self.process = multiprocessing.get_context("fork").Process(
+            target=self._main, name=f"flowears-stage-{index}", daemon=True)
+
+    def launch(self) -> None:
+        """Fork the stage's process; the parent keeps only the ends it reads."""
+        self.process.start()
+        self.results_send.close()
+        self.inbox.close()
+        if self.outbox is not None:
+            self.outbox.close()
+
+    # --------------------------------------------------------------- in the child
+    def _main(self) -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the main process handles Ctrl-C and sends the end
+        report = StageReport(taps={t: [] for t in self.taps})
+        mine = self.plan.blocks[self.index]
+        started: list[str] = []
+        profile: dict[str, list[float]] = {b: [0.0, 0] for b in mine}
+        failed = False
+        try:
+            for b in mine:
+                self.start_block(b)
+                started.append(b)
+        except Exception as exc:
+            report.error, failed = str(exc), True
+            self.results_send.send(report)
+        forward = self.plan.needs[self.index + 1] if not self.last else set()
+        while True:
+            try:
+                message = self.inbox.recv()
+            except EOFError:  # the main process died: stop cleanly
+                break
+            kind = message[0]
+            if kind != "batch":
+                self._send_on(message)
+                break
+            if failed:
+                continue  # keep reading so the stage before never blocks; the error has been reported
+            _, header, arrays = message
+            self.clock.frames, self.clock.input_samples = header.frames, header.input_samples
+            self.clock.finished_input = header.finished_input
+            outputs: dict[str, dict[str, np.ndarray]] = {}
+            for (src, port), arr in arrays.items():
+                outputs.setdefault(src, {})[port] = arr
+            try:
+                for b in mine:
+                    t0 = time.perf_counter()
+                    self.step(b, outputs, header)
+                    profile[b][0] += time.perf_counter() - t0
+                    profile[b][1] += 1
+            except Exception as exc:
+                report.error = str(exc) if isinstance(exc, RuntimeError) else traceback.format_exc()
+                failed = True
+                self.results_send.send(report)
+                self._send_on(("abort",))
+                continue
+            for tap, (b, port) in self.taps.items():
+                report.taps[tap].append(np.array(outputs[b][port]))
+            self._send_on(("batch", header, {key: outputs[key[0]][key[1]] for key in forward}))
+        for b in started:
+            try:
+                self.stop_block(b)
+            except Exception as exc:  # keep closing the others: each file must end valid
+                report.stop_errors.append(f"block {b!r} failed to stop: {exc}")
+        report.profile = {b: (s, int(c)) for b, (s, c) in profile.items()}
+        if failed:
+            report.taps = {}
+        self.results_send.send(("done", report))
+        self.results_send.close()
+
+    def _send_on(self, message: tuple) -> None:
+        if self.outbox is not None:
+            try:
+                self.outbox.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+            except (BrokenPipeError, OSError):
+                pass
+
+    # -------------------------------------------------------------- in the parent
+    def poll_error(self) -> str | None:
+        """An error the stage reported while running, if any (non-blocking)."""
+        while self.results_recv.poll():
+            got = self._recv()
+            if isinstance(got, StageReport) and got.error:
+                self._error = got.error
+                return got.error
+            if isinstance(got, tuple):  # the final report came early: keep it for finish()
+                self._final = got[1]
+                if got[1].error:
+                    return got[1].error
+        return getattr(self, "_error", None)
+
+    def _recv(self) -> Any:
+        try:
+            return self.results_recv.recv()
+        except EOFError:
+            return ("done", StageReport(error=f"the process of stage {self.index} "
+                                              f"(blocks {', '.join(self.plan.blocks[self.index])}) died"))
+
+    def finish(self, timeout: float = 30.0) -> StageReport:
+        """Wait for the stage's final report (after the end or an abort went down the pipeline)."""
+        report = getattr(self, "_final", None)
+        deadline = time.monotonic() + timeout
+        while report is None:
+            if not self.results_recv.poll(max(0.0, deadline - time.monotonic())):
+                self.process.terminate()
+                report = StageReport(error=f"stage {self.index} did not finish within {timeout:.0f} s; stopped it")
+                break
+            got = self._recv()
+            if isinstance(got, tuple):
+                report = got[1]
+            elif got.error:
+                self._error = got.error
+        self.process.join(5.0)
+        if getattr(self, "_error", None) and not report.error:
+            report.error = self._error
+        return report
+
+
+def send(conn: Connection, message: tuple) -> None:
+    """Send one message down the pipeline (pickled once, in one piece)."""
+    conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def fork_available() -> bool:
+    """Whether stages can be forked here (POSIX)."""
+    return hasattr(os, "fork") and "fork" in multiprocessing.get_all_start_methods()
