@@ -110,6 +110,9 @@ class SrpTables:
     pair_offsets: np.ndarray | None = None
     coarse_a_pm: np.ndarray | None = None
     coarse_b_pm: np.ndarray | None = None
+    cell_index: np.ndarray | None = None
+    cell_frac: np.ndarray | None = None
+    pair_columns: np.ndarray | None = None
 
     @property
     def mics(self) -> int:
@@ -221,7 +224,8 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
     coarse_b_pm = coarse_b.reshape(gc, p).T.ravel()
     return SrpTables(bins, omega, pairs, scaled, float(lag0), float(lag_step), lags, transform, hier,
                      fine_index, fine_frac, coarse_a, coarse_b, levels, filt, d, np.arange(p) * lags,
-                     coarse_a_pm, coarse_b_pm)
+                     coarse_a_pm, coarse_b_pm, fine_index[hier.members], fine_frac[hier.members],
+                     np.ascontiguousarray(d.T)[:, :, None])
 
 
 # --------------------------------------------------------------------------------------------- stages
@@ -392,17 +396,27 @@ class CrossSpectrumSmoother:
         self.state = prev.copy()
 
 
-def _sample_fine(r: np.ndarray, tables: SrpTables, cand: np.ndarray) -> np.ndarray:
-    """Energies of fine points ``cand`` (``(T, n)`` indices), correlations linearly interpolated."""
-    t, p, l = r.shape
-    idx = tables.fine_index[cand]
-    idx += (np.arange(t) * (p * l))[:, None, None]
+def _sample_fine(r: np.ndarray, tables: SrpTables, cand: np.ndarray, frames: np.ndarray | None = None,
+                 cells: np.ndarray | None = None) -> np.ndarray:
+    """Energies of fine points, correlations linearly interpolated: ``(T', n)``.
+
+    The points are ``cand`` (``(T', n)`` fine indices), or all the members of coarse ``cells`` (``(T', k)``,
+    ``n = k C``; gathered cell by cell, which copies whole rows).  ``frames`` (``(T',)``) are the frames of
+    ``r`` they belong to (default: all, in order).
+    """
+    t = cand.shape[0] if cells is None else cells.shape[0]
+    p, l = r.shape[1:]
+    if cells is None:
+        idx, frac = tables.fine_index[cand], tables.fine_frac[cand]
+    else:
+        idx = tables.cell_index[cells].reshape(t, -1, p)
+        frac = tables.cell_frac[cells].reshape(t, -1, p)
+    idx += ((np.arange(t) if frames is None else frames) * (p * l))[:, None, None]
     flat = r.reshape(-1)
-    v0 = np.take(flat, idx)
-    idx += 1
-    v1 = np.take(flat, idx)
+    v0 = flat.take(idx)
+    v1 = flat[1:].take(idx)                   # the lag above
     v1 -= v0
-    v1 *= tables.fine_frac[cand]
+    v1 *= frac
     v1 += v0
     return v1.sum(axis=-1)
 
@@ -508,6 +522,8 @@ def _coarse_bounds(r: np.ndarray, tables: SrpTables) -> np.ndarray:
 
 
 _CUBIC_TAPS = np.arange(-1, 3).reshape(4, 1, 1)   # Catmull-Rom reads the lags i - 1 ... i + 2
+_C2_WEIGHTS = np.array([2.5, 2.0, 0.5]).reshape(3, 1, 1)
+_POLY_WEIGHTS = np.array([1.0, 3.0, 6.0]).reshape(3, 1, 1)
 
 
 def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.ndarray, tables: SrpTables,
@@ -517,7 +533,7 @@ def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.nda
     The correlations are Catmull-Rom interpolated and differentiated analytically.  On the tangent plane,
     ``u(x) = (u + x1 e1 + x2 e2) / |.|`` gives each pair's delay ``tau(x) = tau + x . g - tau |x|^2 / 2``
     with ``g_a = e_a . d``, so the gradient is ``sum R' g`` and the Hessian ``sum (R'' g g^T - R' tau I)``.
-    ``base`` is ``(T, P)``: each frame's and pair's offset in the flattened ``r`` (computed if not given).
+    ``base`` is ``(P, T)``: each pair's and frame's offset in the flattened ``r`` (computed if not given).
 
     Returns
     -------
@@ -525,55 +541,68 @@ def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.nda
         ``(6, T)`` float64: energy, g1, g2, h11, h12, h22 (units of seconds for the delays).
     """
     t, p, l = r.shape
-    tau, g1, g2 = dot3(np.stack((u, e1, e2)), tables.pair_vectors)    # (T, P) each, seconds
+    if base is None:
+        base = _pair_frame_offsets(tables, t, l)
+    # pair-major (P, T) arrays: long contiguous loops, and sums over pairs as whole-array operations
+    # (pair_sum).  Every value is the same float64 operations in the same order as the textbook
+    # expressions in the comments, so the same bits; several are computed at once on stacked arrays.
+    vec = np.stack((e1, e2, u)).transpose(2, 0, 1).copy()[:, :, None, :]     # (3 comp, 3, 1, T)
+    cols = tables.pair_columns                                                 # (3 comp, P, 1)
+    tg = vec[0] * cols[0]                                                      # (3, P, T): g1, g2, tau = d . e1,
+    tg += vec[1] * cols[1]                                                     # d . e2, d . u (as dot3)
+    tg += vec[2] * cols[2]
+    tau = tg[2]
     inv = 1.0 / tables.lag_step
     x = tau - tables.lag0
     x *= inv
-    i1 = np.floor(x).astype(np.int64)
-    np.maximum(i1, 1, out=i1)
-    np.minimum(i1, l - 3, out=i1)
-    f = x - i1
-    i1 += tables.pair_offsets + (np.arange(t) * (p * l))[:, None] if base is None else base
-    vm, v0, v1, v2 = r.reshape(-1).take(i1 + _CUBIC_TAPS).astype(np.float64)
-    # the same float64 operations, in the same order, as the textbook form in the comments (bit for bit)
-    c1 = v1 - vm
-    c1 *= 0.5                                           # 0.5 (v1 - vm)
-    c2 = vm - 2.5 * v0
-    c2 += 2.0 * v1
-    c2 -= 0.5 * v2                                      # vm - 2.5 v0 + 2 v1 - 0.5 v2
+    lo = np.floor(x)
+    np.fmax(lo, 1.0, out=lo)
+    np.fmin(lo, l - 3.0, out=lo)
+    f = x - lo                                           # fraction above the lag i = clip(floor(x), 1, L - 3)
+    i1 = lo.astype(np.int64)
+    i1 += base
+    v = r.reshape(-1).take(i1 + _CUBIC_TAPS).astype(np.float64)    # (4, P, T): lags i - 1 ... i + 2
+    vm, v0, v1, v2 = v
+    half = v[2:] - vm
+    half *= 0.5                                          # c1 = 0.5 (v1 - vm), and 0.5 (v2 - vm)
+    c1 = half[0]
+    w = v[1:] * _C2_WEIGHTS                              # 2.5 v0, 2 v1, 0.5 v2
+    c2 = vm - w[0]
+    c2 += w[1]
+    c2 -= w[2]                                           # c2 = vm - 2.5 v0 + 2 v1 - 0.5 v2
     c3 = v0 - v1
     c3 *= 1.5
-    c3 += 0.5 * (v2 - vm)                               # 0.5 (v2 - vm) + 1.5 (v0 - v1)
-    terms = np.empty((7, t, p))
-    val = np.multiply(f, c3, out=terms[0])
-    val += c2
-    val *= f
-    val += c1
-    val *= f
-    val += v0                                           # v0 + f (c1 + f (c2 + f c3))
+    c3 += half[1]                                        # c3 = 0.5 (v2 - vm) + 1.5 (v0 - v1)
+    poly = f * _POLY_WEIGHTS                             # f, 3 f, 6 f
+    poly *= c3
+    poly[0] += c2
     c2 *= 2.0
-    d1 = 3.0 * f
-    d1 *= c3
-    d1 += c2
-    d1 *= f
-    d1 += c1
-    d1 *= inv                                           # dR/dtau = (c1 + f (2 c2 + 3 f c3)) / step
-    d2 = 6.0 * f
-    d2 *= c3
-    d2 += c2
-    d2 *= 1.0 / tables.lag_step ** 2                    # d2R/dtau2 = (2 c2 + 6 f c3) / step^2
-    np.multiply(d1, g1, out=terms[1])
-    np.multiply(d1, g2, out=terms[2])
-    np.multiply(d2, g1, out=f)
-    np.multiply(f, g1, out=terms[3])
-    np.multiply(f, g2, out=terms[4])
-    np.multiply(d2, g2, out=f)
-    np.multiply(f, g2, out=terms[5])
-    np.multiply(d1, tau, out=terms[6])
-    sums = terms.sum(axis=-1)                           # (7, T)
-    sums[3] -= sums[6]                                  # h11 and h22 lose the curvature term sum R' tau
+    poly[1:] += c2
+    poly[:2] *= f
+    poly[:2] += c1
+    terms = np.empty((7, p, t))
+    np.multiply(poly[0], f, out=terms[0])
+    terms[0] += v0                                       # R = v0 + f (c1 + f (c2 + f c3))
+    d1 = poly[1]
+    d1 *= inv                                            # R' = (c1 + f (2 c2 + 3 f c3)) / step
+    d2 = poly[2]
+    d2 *= 1.0 / tables.lag_step ** 2                     # R'' = (2 c2 + 6 f c3) / step^2
+    np.multiply(d1, tg[:2], out=terms[1:3])              # R' g1, R' g2
+    np.multiply(d1, tau, out=terms[6])                   # R' tau
+    np.multiply(d2, tg[0], out=f)
+    np.multiply(f, tg[:2], out=terms[3:5])               # R'' g1 g1, R'' g1 g2
+    np.multiply(d2, tg[1], out=f)
+    np.multiply(f, tg[1], out=terms[5])                  # R'' g2 g2
+    sums = pair_sum(terms.transpose(1, 0, 2))            # (7, T)
+    sums[3] -= sums[6]                                   # the Hessian's curvature term - sum R' tau
     sums[5] -= sums[6]
     return sums[:6]
+
+
+def _pair_frame_offsets(tables: SrpTables, t: int, lags: int) -> np.ndarray:
+    """``(P, T)`` offsets of each pair's and frame's correlation in a flattened ``(T, P, L)`` array."""
+    p = tables.pair_offsets.shape[0]
+    return tables.pair_offsets[:, None] + np.arange(t) * (p * lags)
 
 
 def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -588,7 +617,7 @@ def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> 
     t, p, l = r.shape
     radius = np.full(t, tables.grid.fine.spacing / 2)
     max_radius = 2 * tables.grid.fine.spacing
-    base = tables.pair_offsets + (np.arange(t) * (p * l))[:, None]
+    base = _pair_frame_offsets(tables, t, l)
     e1, e2 = tangent_basis(u)
     frame = np.stack((u, e1, e2))                                      # (3, T, 3): u, e1, e2
     state = _energy_derivatives(r, u, e1, e2, tables, base)            # (6, T)
@@ -620,11 +649,15 @@ def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> 
     return frame[0], state[0].astype(np.float32)
 
 
-def _best_of(r: np.ndarray, tables: SrpTables, cand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Best fine point among ``cand`` (``(T, n)`` indices) of each frame, and its energy."""
-    e = _sample_fine(r, tables, cand)
+def _best_of(r: np.ndarray, tables: SrpTables, cand: np.ndarray | None = None, frames: np.ndarray | None = None,
+             cells: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Best fine point of each frame among ``cand`` or the members of ``cells`` (:func:`_sample_fine`), and its
+    energy."""
+    e = _sample_fine(r, tables, cand, frames, cells)
     j = np.argmax(e, axis=1)
-    rows = np.arange(cand.shape[0])
+    rows = np.arange(e.shape[0])
+    if cand is None:
+        cand = tables.grid.members[cells].reshape(e.shape[0], -1)
     return cand[rows, j], e[rows, j]
 
 
@@ -672,14 +705,14 @@ def search(r: np.ndarray, tables: SrpTables, candidates: int = 2, max_cells: int
         else:
             order = np.argsort(-bound, axis=1, kind="stable")
         k = min(candidates, cap)
-        idx, best = _best_of(r, tables, tables.grid.members[order[:, :k]].reshape(t, -1))
+        idx, best = _best_of(r, tables, cells=order[:, :k])
         rows_all = np.arange(t)
         while k < cap:
             rows = np.flatnonzero(bound[rows_all, order[:, k]] > best)
             if rows.size == 0:
                 break
             k2 = min(k + candidates, cap)
-            i2, e2 = _best_of(r[rows], tables, tables.grid.members[order[rows, k:k2]].reshape(rows.size, -1))
+            i2, e2 = _best_of(r, tables, frames=rows, cells=order[rows, k:k2])
             win = e2 > best[rows]
             idx[rows[win]] = i2[win]
             best[rows[win]] = e2[win]
