@@ -34,6 +34,8 @@ from functools import lru_cache
 import numpy as np
 
 NEG_INF = -np.inf
+# the reductions behind ndarray.sum and .max, without their Python wrappers (same results)
+_add, _max = np.add.reduce, np.maximum.reduce
 
 
 def logsumexp(a: np.ndarray, axis: int | None = None) -> np.ndarray:
@@ -98,10 +100,10 @@ def _enumerate(r: np.ndarray) -> np.ndarray:
     flat, incidence = _matching_table(n, m)
     padded = np.zeros((n, m + 1))
     padded[:, :m] = r
-    logw = padded.ravel()[flat].sum(axis=1)
-    logw -= logw.max()          # finite: the all-unmatched matching weighs exp(0)
+    logw = _add(padded.ravel()[flat], axis=1)
+    logw -= _max(logw)          # finite: the all-unmatched matching weighs exp(0)
     p = np.exp(logw)
-    p /= p.sum()
+    p /= _add(p)
     return (p @ incidence).reshape(n, m)
 
 
@@ -242,6 +244,20 @@ def assignment_posteriors(log_h0: np.ndarray, log_h2: np.ndarray, log_pair: np.n
     p_h0, p_h2 : numpy.ndarray
         ``(Q,)`` probability of a false alarm (eq 25) and of a new source (eq 27).
     """
+    p_pair, p_bg, log_bg = _pair_posteriors(log_h0, log_h2, log_pair, gate, enum_limit, max_side)
+    return p_pair, p_bg * np.exp(log_h0 - log_bg), p_bg * np.exp(log_h2 - log_bg)
+
+
+def pair_and_new_posteriors(log_h0: np.ndarray, log_h2: np.ndarray, log_pair: np.ndarray, gate: float = 1e-6
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """``p_pair`` and ``p_h2`` of :func:`assignment_posteriors` (the same numbers), without ``p_h0``."""
+    p_pair, p_bg, log_bg = _pair_posteriors(log_h0, log_h2, log_pair, gate, 4096, 10)
+    return p_pair, p_bg * np.exp(log_h2 - log_bg)
+
+
+def _pair_posteriors(log_h0: np.ndarray, log_h2: np.ndarray, log_pair: np.ndarray, gate: float, enum_limit: int,
+                     max_side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``p_pair`` ``(Q, S)``, the background probability ``1 - sum_s p_pair`` ``(Q,)`` and ``log_bg`` ``(Q,)``."""
     q, s = log_pair.shape
     log_bg = np.logaddexp(log_h0, log_h2)
     r = log_pair - log_bg[:, None]
@@ -255,10 +271,9 @@ def assignment_posteriors(log_h0: np.ndarray, log_h2: np.ndarray, log_pair: np.n
         r = np.where(keep, r, NEG_INF)
         for cr, cc in _components(keep):
             p_pair[np.ix_(cr, cc)] = _cluster_marginals(r[np.ix_(cr, cc)], enum_limit, max_side)
-    p_bg = np.clip(1.0 - p_pair.sum(axis=1), 0.0, 1.0)
-    p_h0 = p_bg * np.exp(log_h0 - log_bg)
-    p_h2 = p_bg * np.exp(log_h2 - log_bg)
-    return p_pair, p_h0, p_h2
+    # the clip to [0, 1] in floats (the same numbers as np.clip: 1 - x is never -0.0)
+    p_bg = np.array([min(max(v, 0.0), 1.0) for v in (1.0 - _add(p_pair, axis=1)).tolist()])
+    return p_pair, p_bg, log_bg
 
 
 @lru_cache(maxsize=16)

@@ -32,13 +32,21 @@ def likelihood_kernel(d: np.ndarray, tail: float = 0.0) -> np.ndarray:
     return p
 
 
+try:  # the C function behind np.einsum: the same results without the Python wrapper
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover
+    _einsum = np.einsum
+
+
 def _normalise(pos: np.ndarray, vel: np.ndarray) -> None:
     """Put positions ``(3, ...)`` on the unit sphere and make velocities tangent to it (in place)."""
-    pos /= np.sqrt(np.einsum("k...,k...->...", pos, pos))
-    vel -= np.einsum("k...,k...->...", vel, pos) * pos
+    pos /= np.sqrt(_einsum("k...,k...->...", pos, pos))
+    along = _einsum("k...,k...->...", vel, pos)
+    vel -= along * pos
 
 
 NOISE_POOL = 1 << 18
+_add = np.add.reduce      # ndarray.sum without its Python wrapper
 
 
 class ParticleBank:
@@ -151,28 +159,29 @@ class ParticleBank:
         t *= 2.0
         d = np.sqrt(t, out=t)                                             # eq 32 for unit vectors
         self._p = likelihood_kernel(d, self.tail)                         # eq 31
-        return np.log(np.einsum("qnf,nf->nq", self._p, self.w))
+        return np.log(_einsum("qnf,nf->nq", self._p, self.w))
 
     def update(self, obs: np.ndarray, p_pair: np.ndarray, p_seen: np.ndarray) -> None:
         """Particle weights (eqs 28-30), position estimate (eq 33) and resampling (eq 34)."""
         if obs.shape[0] and p_seen.max() > 0.0:
             if self._p is None:
                 self.log_likelihood(obs)
-            mix = np.einsum("qnf,nq->nf", self._p, p_pair)               # sum_q P_s(q) p(O_q | x_f)
-            total = mix.sum(axis=1)
-            total[total <= 0.0] = 1.0
+            mix = _einsum("qnf,nq->nf", self._p, p_pair)                 # sum_q P_s(q) p(O_q | x_f)
+            total = _add(mix, axis=1)
+            if not total.min() > 0.0:
+                total[total <= 0.0] = 1.0
             mix *= (p_seen / total)[:, None]
             mix += ((1.0 - p_seen) / self.F)[:, None]                     # eqs 29-30
-            w = self.w * mix                                              # eq 28
-            w /= w.sum(axis=1, keepdims=True)
-            self.w = w
+            mix *= self.w                                                 # eq 28
+            mix /= _add(mix, axis=1, keepdims=True)
+            self.w = mix
         self._estimate()
         self._resample()
 
     def _estimate(self) -> None:
-        est = np.einsum("knf,nf->nk", self.X[0:3], self.w)               # eq 33
-        norm = np.sqrt(np.einsum("nk,nk->n", est, est))[:, None]
-        if norm.min() < 1e-9:  # particles spread evenly over the sphere: take the heaviest one
+        est = _einsum("knf,nf->nk", self.X[0:3], self.w)                 # eq 33
+        norm = np.sqrt(_einsum("nk,nk->n", est, est))[:, None]
+        if min(norm.ravel().tolist()) < 1e-9:  # particles spread evenly over the sphere: take the heaviest one
             heavy = self.X[0:3, np.arange(self.n), np.argmax(self.w, axis=1)].T
             est = np.where(norm < 1e-9, heavy, est)
             norm = np.sqrt(np.einsum("nk,nk->n", est, est))[:, None]
@@ -180,10 +189,10 @@ class ParticleBank:
 
     def _resample(self) -> None:
         """Systematic resampling of the filters whose effective size is below ``n_min`` (eq 34)."""
-        n_eff = 1.0 / np.einsum("nf,nf->n", self.w, self.w)
-        rows = np.flatnonzero(n_eff < self.n_min)
-        if not rows.size:
+        n_eff = (1.0 / _einsum("nf,nf->n", self.w, self.w)).tolist()
+        if not min(n_eff) < self.n_min:
             return
+        rows = np.flatnonzero(np.array(n_eff) < self.n_min)
         k, F = rows.size, self.F
         cdf = np.cumsum(self.w[rows], axis=1)
         cdf /= cdf[:, -1:]
@@ -200,8 +209,8 @@ class ParticleBank:
 
     def speeds(self) -> np.ndarray:
         """``(n,)`` angular speed of each track's weighted mean particle velocity, rad/s."""
-        v = np.einsum("knf,nf->nk", self.X[3:6], self.w)
-        return np.sqrt(np.einsum("nk,nk->n", v, v))
+        v = _einsum("knf,nf->nk", self.X[3:6], self.w)
+        return np.sqrt(_einsum("nk,nk->n", v, v))
 
     # ------------------------------------------------------------------------------------------------
     def spawn(self, direction: np.ndarray) -> None:

@@ -27,7 +27,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .assignment import assignment_posteriors, exhaustive_posteriors
+from .assignment import exhaustive_posteriors, pair_and_new_posteriors
 
 LOG_4PI = math.log(4.0 * math.pi)
 
@@ -130,10 +130,10 @@ class TrackerCore:
         self._log_new = math.log(config.p_new) - LOG_4PI
         self._cos_sep = math.cos(config.new_min_separation)
         if config.assignment == "exhaustive":
-            self._posteriors = exhaustive_posteriors
+            self._posteriors = lambda h0, h2, pair: exhaustive_posteriors(h0, h2, pair)[::2]
         else:
             gate = config.gate
-            self._posteriors = lambda h0, h2, pair: assignment_posteriors(h0, h2, pair, gate=gate)
+            self._posteriors = lambda h0, h2, pair: pair_and_new_posteriors(h0, h2, pair, gate=gate)
         self._blank = np.zeros((self.slots, 5))
         self._blank[:, 0] = -1.0
         self.next_id = 1
@@ -201,8 +201,8 @@ class TrackerCore:
                 log_pair = self.bank.log_likelihood(obs).T                 # eq 17, H1
                 log_pair += log_p[:, None]
                 log_pair += log_obs[None, :]                               # eq 18, H1
-                p_pair, _, p_h2 = self._posteriors(log_h0, log_h2, log_pair)
-                p_seen_arr = np.minimum(p_pair.sum(axis=0), 1.0)          # eq 23
+                p_pair, p_h2 = self._posteriors(log_h0, log_h2, log_pair)
+                p_seen_arr = np.minimum(np.add.reduce(p_pair, axis=0), 1.0)  # eq 23
                 evidence = (prob @ p_pair).tolist()
             else:
                 p_pair, p_h2 = np.zeros((0, n)), _NO_PROB
@@ -237,14 +237,13 @@ class TrackerCore:
         self.evident = evident = [c + g for c, g in zip(self.evident, got)]
         self.quiet = quiet = [0 if g else c + 1 for c, g in zip(self.quiet, got)]
         # the allowance without evidence grows from delete_time to delete_time_max with the evidence gathered,
-        # and back down as the track's speed approaches moving_speed
-        span, establish = self.delete_frames_max - self.delete_frames, self.establish_frames
-        extra = [span * min(e / establish, 1.0) for e in evident]
-        if math.isfinite(cfg.moving_speed) and any(extra):
-            top = cfg.moving_speed
-            extra = [x * min(max(1.0 - v / top, 0.0), 1.0) for x, v in zip(extra, self.bank.speeds().tolist())]
-        ids, drop = self.ids, []
-        for k, x in enumerate(extra):
+        # and back down as the track's speed approaches moving_speed; the speeds are only computed when a
+        # deletion depends on them (between the shortest and the longest allowance)
+        low, span, establish = self.delete_frames, self.delete_frames_max - self.delete_frames, self.establish_frames
+        top = cfg.moving_speed
+        limited = math.isfinite(top)
+        ids, drop, speeds = self.ids, [], None
+        for k in range(len(ids)):
             if ids[k] < 0:
                 if seen[k] >= self.confirm_frames:
                     ids[k] = self.next_id
@@ -252,7 +251,19 @@ class TrackerCore:
                 else:
                     drop.append(age[k] >= self.probation_frames)
                     continue
-            drop.append(quiet[k] >= self.delete_frames + int(x))
+            q = quiet[k]
+            if q < low:
+                drop.append(False)
+                continue
+            extra = span * min(evident[k] / establish, 1.0)
+            if limited and extra and q < low + int(extra):
+                if speeds is None:
+                    speeds = self.bank.speeds().tolist()
+                extra *= min(max(1.0 - speeds[k] / top, 0.0), 1.0)
+                if extra != extra:                # NaN speed
+                    drop.append(True)
+                    continue
+            drop.append(q >= low + int(extra))
         if any(drop):
             self._keep([not d for d in drop])
 
