@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -18,13 +19,30 @@ from flowears.ports import AnyType, In, Samples, SourceAudio, Tracks
 SUBTYPES = ("FLOAT", "PCM_16", "PCM_24", "PCM_32")
 
 
+SFC_SET_ADD_PEAK_CHUNK = 0x1050   # libsndfile command (sndfile.h)
+
+
 def _open_wav(path: Path, rate: float, channels: int, subtype: str) -> sf.SoundFile:
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        return sf.SoundFile(str(path), "w", samplerate=int(round(rate)), channels=channels,
-                            subtype=subtype, format="WAV")
+        f = sf.SoundFile(str(path), "w", samplerate=int(round(rate)), channels=channels,
+                         subtype=subtype, format="WAV")
     except (sf.LibsndfileError, RuntimeError, OSError) as exc:
         raise BlockError(f"cannot write {path}: {exc}") from None
+    _no_peak_chunk(f)
+    return f
+
+
+def _no_peak_chunk(f: sf.SoundFile) -> None:
+    """Leave out libsndfile's PEAK chunk of float files.
+
+    It holds a time stamp (so the same audio never gave the same file twice) and the running peak of
+    every channel, which libsndfile updates sample by sample: two thirds of the cost of a float write.
+    soundfile has no public call for it; without its internals the chunk simply stays.
+    """
+    lib, ffi = getattr(sf, "_snd", None), getattr(sf, "_ffi", None)
+    if lib is not None and ffi is not None and hasattr(lib, "sf_command"):
+        lib.sf_command(f._file, SFC_SET_ADD_PEAK_CHUNK, ffi.NULL, 0)
 
 
 def _prepare(samples: np.ndarray, subtype: str) -> np.ndarray:
@@ -101,19 +119,36 @@ class SourceWavs(Block):
 
     def process(self, audio: np.ndarray, tracks: np.ndarray) -> dict:
         t, s, h = audio.shape
-        for i in range(t):
-            start, part = self._align.take(audio[i])
-            if not part.shape[-1]:
-                continue
-            for slot in range(s):
-                sid = int(tracks[i, slot, 0])
-                if sid < 0:
-                    continue
-                f = self._file(sid, start)
-                self._pad(sid, start)
-                f.write(_prepare(part[slot], self.subtype))
-                self._written[sid] += part.shape[-1]
-            self._end = start + part.shape[-1]
+        if t == 0:
+            return {}
+        # The whole batch through the aligner at once, then one write per source and run of frames (a
+        # slot holding the same id), instead of one per frame: the same samples land in the same files.
+        pos = self._align.stream_pos - self._align.delay      # input-timeline index of the batch's sample 0
+        start, part = self._align.take(audio.transpose(1, 0, 2).reshape(s, t * h))
+        length = part.shape[-1]
+        if not length:
+            return {}
+        lo = start - pos                                        # batch samples [lo, lo + length) are kept
+        first, last = lo // h, (lo + length - 1) // h           # frames with kept samples
+        ids = tracks[first:last + 1, :, 0].astype(np.int64)     # (F, S)
+        runs = []
+        for slot in range(s):
+            col = ids[:, slot]
+            cuts = [0, *(np.flatnonzero(col[1:] != col[:-1]) + 1).tolist(), col.shape[0]]
+            for a, b in zip(cuts[:-1], cuts[1:]):
+                sid = int(col[a])
+                if sid >= 0:
+                    # frames first+a .. first+b-1, clipped to the kept samples
+                    i0 = max((first + a) * h, lo) - lo
+                    i1 = min((first + b) * h, lo + length) - lo
+                    runs.append((start + i0, slot, sid, i0, i1))
+        runs.sort()          # time order within each file (an id could change slots)
+        for at, slot, sid, i0, i1 in runs:
+            f = self._file(sid, at)
+            self._pad(sid, at)
+            f.write(_prepare(part[slot, i0:i1], self.subtype))
+            self._written[sid] += i1 - i0
+        self._end = start + length
         return {}
 
     def stop(self) -> None:
@@ -139,6 +174,79 @@ def format_frame(kind: str, frame: np.ndarray) -> dict:
                                 "probability": round(float(r[4]), 6)} for r in frame.tolist()]}
     data = frame.tolist() if not np.iscomplexobj(frame) else [frame.real.tolist(), frame.imag.tolist()]
     return {"data": data}
+
+
+_ROWS = {
+    "tracks": ("sources", '{"id": %d, "x": %s, "y": %s, "z": %s, "azimuth": %s, "elevation": %s, "activity": %s}'),
+    "potentials": ("potentials", '{"x": %s, "y": %s, "z": %s, "azimuth": %s, "elevation": %s, "energy": %s, '
+                                 '"probability": %s}'),
+}
+
+
+def _decimals(values: list[float], digits: int) -> list[str]:
+    """``repr(round(v, digits))`` of each value (what ``json.dumps`` writes of it), for ``|v| < 1e9``.
+
+    ``"%.6f"`` gives the digits of ``round(v, 6)`` (both round the exact binary value); without trailing
+    zeros they are the shortest repr of that float, since with at most 15 significant digits no shorter
+    decimal maps to the same double.  A kept ``"."`` at the end gets its ``0`` back in :func:`format_lines`.
+    The few nonzero results below 1e-4, which repr writes as ``1.2e-05``, are redone with repr.
+    """
+    out = list(map(str.rstrip, map(f"%.{digits}f".__mod__, values), itertools.repeat("0")))
+    if digits > 4 and values:
+        a = np.abs(np.asarray(values))
+        for i in np.flatnonzero((a > 0) & (a < 1.0001e-4)).tolist():
+            out[i] = repr(round(values[i], digits))
+    return out
+
+
+def format_lines(kind: str, data: np.ndarray, frame0: int, t0: float, dt: float) -> str | None:
+    """JSON lines of a batch of tracks or potentials, the same text as ``json.dumps`` of :func:`format_frame`.
+
+    Parameters
+    ----------
+    kind : {"tracks", "potentials"}
+    data : numpy.ndarray
+        ``(T, S, 5)`` frames.
+    frame0 : int
+        Index of the first frame; its time is ``t0 + l dt`` seconds.
+
+    Returns
+    -------
+    str or None
+        The lines, each ending in a newline; None when a value is not finite or too large (``>= 1e9``) for
+        the fast formatting (the caller then encodes those frames one by one).
+    """
+    field, row_fmt = _ROWS[kind]
+    if data.size and not (np.isfinite(data).all() and np.abs(data).max() < 1e9):
+        return None
+    t = data.shape[0]
+    if kind == "tracks":
+        keep = data[..., 0] >= 0
+        rows = data[keep]                                   # (R, 5), frame by frame in slot order
+        counts = keep.sum(axis=1).tolist()
+        ids = rows[:, 0].astype(np.int64).tolist()
+        x, y, z, a = (rows[:, i].tolist() for i in (1, 2, 3, 4))
+        extra = (_decimals(a, 6),)
+    else:
+        rows = data.reshape(-1, data.shape[-1])
+        counts = [data.shape[1]] * t
+        x, y, z, e, p = (rows[:, i].tolist() for i in range(5))
+        extra = (_decimals(e, 6), _decimals(p, 6))
+    # the directions' angles exactly as before: math's atan2/asin, degrees, one value at a time
+    deg, atan2, asin = math.degrees, math.atan2, math.asin
+    azimuth = [deg(atan2(v, u)) for u, v in zip(x, y)]
+    elevation = [deg(asin(max(-1.0, min(1.0, w)))) for w in z]
+    columns = (_decimals(x, 6), _decimals(y, 6), _decimals(z, 6), _decimals(azimuth, 3), _decimals(elevation, 3),
+               *extra)
+    formatted = [row_fmt % r for r in (zip(ids, *columns) if kind == "tracks" else zip(*columns))]
+    times = _decimals([t0 + (frame0 + i) * dt for i in range(t)], 6)
+    head = '{"frame": %d, "t": %s, "' + field + '": [%s]}'
+    lines, at = [], 0
+    for i, n in enumerate(counts):
+        lines.append(head % (frame0 + i, times[i], ", ".join(formatted[at:at + n])))
+        at += n
+    text = "\n".join(lines) + "\n"
+    return text.replace(".,", ".0,").replace(".}", ".0}")
 
 
 class JsonlSink(Block):
@@ -167,14 +275,20 @@ class JsonlSink(Block):
         self._frame = 0
 
     def process(self, data: np.ndarray) -> dict:
-        lines = []
-        for i in range(data.shape[0]):
-            l = self._frame + i
-            obj = {"frame": l, "t": round(self._t0 + l * self._dt, 6), **format_frame(self._kind, data[i])}
-            lines.append(json.dumps(obj))
-        self._frame += data.shape[0]
-        if lines:
-            self._fh.write("\n".join(lines) + "\n")
+        t = data.shape[0]
+        text = None
+        if self._kind in _ROWS and data.ndim == 3 and data.shape[-1] == 5:
+            text = format_lines(self._kind, data, self._frame, self._t0, self._dt)
+        if text is None:
+            lines = []
+            for i in range(t):
+                l = self._frame + i
+                obj = {"frame": l, "t": round(self._t0 + l * self._dt, 6), **format_frame(self._kind, data[i])}
+                lines.append(json.dumps(obj))
+            text = "\n".join(lines) + "\n" if lines else ""
+        self._frame += t
+        if text:
+            self._fh.write(text)
             self._fh.flush()
         return {}
 

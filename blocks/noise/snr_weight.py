@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from flowears.block import Block, RunContext
+from flowears.blocks.noise.mcra import power_spectra
 from flowears.params import Param
 from flowears.ports import In, Out, Power, Spectra, Weights
 
@@ -77,25 +78,35 @@ class SnrWeighting:
         x2 = np.asarray(power, dtype=np.float32)
         lam_s = np.asarray(noise, dtype=np.float32)
         out = np.empty_like(x2)
+        t = x2.shape[0]
+        if t == 0:
+            return out
         g, gr = np.float32(self.gamma), np.float32((1 - self.gamma) / self.delta)
         a, a1 = np.float32(self.alpha_d), np.float32(1 - self.alpha_d)
-        rev, prev = self.reverb, self.prev
-        for i in range(x2.shape[0]):
-            rev = g * rev + gr * prev
-            den = rev + lam_s[i]
-            if self.subtract:
-                post = x2[i] - den
+        # The same float32 operations as eqs 2-4 written out frame by frame, into buffers made once per call.
+        rev, prev = self.reverb.copy(), self.prev.copy()
+        den, post, tmp = (np.empty(self.shape, np.float32) for _ in range(3))
+        keep = np.empty(self.shape, bool)
+        paper = None if self.subtract else np.multiply(x2, a)       # a |X|^2: no recursion in it
+        for i in range(t):
+            rev *= g                                                # eq 2: gamma rev + (1 - gamma) / delta prev
+            rev += np.multiply(prev, gr, out=tmp)
+            np.add(rev, lam_s[i], out=den)
+            if paper is None:
+                np.subtract(x2[i], den, out=post)
                 np.maximum(post, 0, out=post)
                 post *= a
             else:
-                post = a * x2[i]
-            num = np.add(a1 * prev, post, out=post)
+                post[...] = paper[i]
+            num = np.add(np.multiply(prev, a1, out=tmp), post, out=post)
             # zeta = xi / (xi + 1) with xi = num / den
             den += num
             den += EPS
             zeta = np.divide(num, den, out=out[i])
-            zeta[zeta < TINY] = 0      # no subnormal numbers in the recursion (they are very slow)
-            prev = zeta * zeta
+            # no subnormal numbers in the recursion (they are very slow): zeta < TINY becomes 0, as
+            # zeta * (zeta >= TINY), exact since zeta >= 0 (or NaN, kept either way)
+            np.multiply(zeta, np.greater_equal(zeta, TINY, out=keep), out=zeta)
+            np.multiply(zeta, zeta, out=prev)
             prev *= x2[i]
         self.reverb, self.prev = rev, prev
         return out
@@ -117,14 +128,17 @@ class SnrWeight(Block):
         self.ctx = ctx
         self._w = SnrWeighting((ctx.sizes["M"], ctx.sizes["K"]), self.alpha_d, self.gamma, self.delta,
                                self.posterior)
+        self._power = np.empty((0,) + self._w.shape, np.float32)
 
     def reset(self) -> None:
         self._w.reset()
 
     def process(self, noise: np.ndarray, spectra: np.ndarray) -> dict[str, np.ndarray]:
-        x = np.asarray(spectra)
-        power = x.real.astype(np.float32) ** 2 + x.imag.astype(np.float32) ** 2
-        return {"weights": self._w.process(power, noise)}
+        t = spectra.shape[0]
+        if self._power.shape[0] < t:
+            self._power = np.empty((t,) + self._w.shape, np.float32)
+        # the weighting keeps no reference to the power it is given: one buffer serves every call
+        return {"weights": self._w.process(power_spectra(spectra, out=self._power[:t]), noise)}
 
 
 __all__ = ["SnrWeight", "SnrWeighting"]
