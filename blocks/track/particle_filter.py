@@ -26,9 +26,18 @@ def likelihood_kernel(d: np.ndarray, tail: float = 0.0) -> np.ndarray:
     ``0.8 exp(-80 d) + 0.18 exp(-8 d) + tail exp(-0.4 d)``; the paper's ``tail`` is 0.02 (see the
     tracking documentation for why the default drops it).
     """
-    p = 0.8 * np.exp(-80.0 * d) + 0.18 * np.exp(-8.0 * d)
+    p = np.multiply(d, -80.0)
+    np.exp(p, out=p)
+    p *= 0.8
+    term = np.multiply(d, -8.0)
+    np.exp(term, out=term)
+    term *= 0.18
+    p += term
     if tail:
-        p += tail * np.exp(-0.4 * d)
+        np.multiply(d, -0.4, out=term)
+        np.exp(term, out=term)
+        term *= tail
+        p += term
     return p
 
 
@@ -38,11 +47,13 @@ except ImportError:  # pragma: no cover
     _einsum = np.einsum
 
 
-def _normalise(pos: np.ndarray, vel: np.ndarray) -> None:
-    """Put positions ``(3, ...)`` on the unit sphere and make velocities tangent to it (in place)."""
+def _normalise(pos: np.ndarray, vel: np.ndarray, scratch: np.ndarray | None = None) -> None:
+    """Put positions ``(3, ...)`` on the unit sphere and make velocities tangent to it (in place).
+
+    ``scratch``: an optional array of the shape of ``pos`` to work in.
+    """
     pos /= np.sqrt(_einsum("k...,k...->...", pos, pos))
-    along = _einsum("k...,k...->...", vel, pos)
-    vel -= along * pos
+    vel -= np.multiply(_einsum("k...,k...->...", vel, pos), pos, out=scratch)
 
 
 NOISE_POOL = 1 << 18
@@ -146,18 +157,20 @@ class ParticleBank:
             self.X[6:9].reshape(3, total)[:, which] = self.motion[:, new]
         pos, vel = self.X[0:3], self.X[3:6]
         vel *= self.X[6]
-        vel += self.X[7] * self._normals(3 * total).reshape(3, n, F)     # eq 8
-        pos += self.dt * vel                                              # eq 7
-        _normalise(pos, vel)
+        step = np.multiply(self.X[7], self._normals(3 * total).reshape(3, n, F))
+        vel += step                                                       # eq 8
+        pos += np.multiply(vel, self.dt, out=step)                        # eq 7
+        _normalise(pos, vel, step)
         self._p = None
 
     def log_likelihood(self, obs: np.ndarray) -> np.ndarray:
         """Eq 17: ``log sum_f w_f p(O_q | x_f)``, ``(n, Q)``."""
         n, F = self.w.shape
-        t = 1.0 - (obs @ self.X[0:3].reshape(3, n * F)).reshape(obs.shape[0], n, F)
+        t = obs @ self.X[0:3].reshape(3, n * F)
+        np.subtract(1.0, t, out=t)
         np.maximum(t, 0.0, out=t)
         t *= 2.0
-        d = np.sqrt(t, out=t)                                             # eq 32 for unit vectors
+        d = np.sqrt(t, out=t).reshape(obs.shape[0], n, F)                # eq 32 for unit vectors
         self._p = likelihood_kernel(d, self.tail)                         # eq 31
         return np.log(_einsum("qnf,nf->nq", self._p, self.w))
 
@@ -194,15 +207,23 @@ class ParticleBank:
             return
         rows = np.flatnonzero(np.array(n_eff) < self.n_min)
         k, F = rows.size, self.F
-        cdf = np.cumsum(self.w[rows], axis=1)
+        every = k == self.n
+        cdf = np.cumsum(self.w if every else self.w[rows], axis=1)
         cdf /= cdf[:, -1:]
         offset = 2.0 * np.arange(k)[:, None]       # rows of the cdf laid end to end, 2 apart
         u = (self.rng.random((k, 1)) + self._steps) / F + offset
         idx = np.searchsorted((cdf + offset).ravel(), u.ravel(), side="right").reshape(k, F)
         idx -= (np.arange(k) * F)[:, None]
         np.minimum(idx, F - 1, out=idx)
-        self.X[:, rows] = self.X[:, rows[:, None], idx]
-        self.w[rows] = 1.0 / F
+        idx += (rows * F)[:, None]                 # index into the (9, n F) particles
+        picked = np.take(self.X.reshape(9, self.n * F), idx, axis=1)
+        # in place, so that the particles keep their memory layout
+        if every:
+            self.X[...] = picked
+            self.w[...] = 1.0 / F
+        else:
+            self.X[:, rows] = picked
+            self.w[rows] = 1.0 / F
 
     def positions(self) -> np.ndarray:
         return self._est
