@@ -94,6 +94,8 @@ class Istft(Block):
         self._syn = synthesis_window(analysis_window(meta.window or "power_complementary", n, hop), hop)
         self._syn = self._syn.astype(np.float32)
         self._acc = np.zeros((ctx.sizes["C"], n - hop), np.float32)
+        # what an all-zero spectrum gives (+0.0 everywhere for pocketfft): empty source slots skip the FFT
+        self._zero_frame = scipy.fft.irfft(np.zeros((1, n // 2 + 1), np.complex64), n=n, axis=-1)[0] * self._syn
 
     def process(self, spectra: np.ndarray) -> dict[str, np.ndarray]:
         return {"samples": self._synthesize(spectra)}
@@ -102,9 +104,7 @@ class Istft(Block):
         t, c, _ = spectra.shape
         n, h = self._n, self._hop
         k = n // h
-        # irfft of complex64 in single precision (numpy.fft.irfft does the same for complex64: same values)
-        frames = scipy.fft.irfft(spectra, n=n, axis=-1)
-        frames *= self._syn                                                  # (T, C, N) float32
+        frames = self._frames(spectra)                                       # (T, C, N) float32
         # Overlap-add in hop segments: out[s] = sum over i of frame (s - i)'s segment i, summed oldest first
         # (i = k-1 down to 0) onto zeros and the carried partial sums, as it would be one frame at a time:
         # bit-identical for any T.
@@ -115,6 +115,30 @@ class Istft(Block):
             out[i: i + t] += parts[:, :, i]
         self._acc = out[t:].transpose(1, 0, 2).reshape(c, n - h)
         return out[:t]
+
+    def _frames(self, spectra: np.ndarray) -> np.ndarray:
+        """Synthesis-windowed inverse FFTs ``(T, C, N)`` float32, the FFT only of rows that are not all +0."""
+        t, c, k = spectra.shape
+        n = self._n
+        if spectra.dtype != np.complex64:
+            return np.fft.irfft(spectra, n=n, axis=-1).astype(np.float32) * self._syn
+        # irfft of complex64 in single precision (numpy.fft.irfft does the same for complex64: same values,
+        # and each row's values do not depend on the other rows of the call)
+        rows = np.ascontiguousarray(spectra).reshape(t * c, k)
+        live = rows.view(np.uint64).any(axis=1)             # any bit set: not an empty slot's +0 spectrum
+        count = int(np.count_nonzero(live))
+        if count > 0.75 * t * c:
+            frames = scipy.fft.irfft(spectra, n=n, axis=-1)
+            frames *= self._syn
+            return frames
+        frames = np.empty((t * c, n), np.float32)
+        frames[:] = self._zero_frame
+        if count:
+            idx = np.flatnonzero(live)
+            part = scipy.fft.irfft(rows[idx], n=n, axis=-1)
+            part *= self._syn
+            frames[idx] = part
+        return frames.reshape(t, c, n)
 
 
 class SourceIstft(Istft):

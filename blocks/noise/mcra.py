@@ -24,6 +24,7 @@ from flowears.params import Param
 from flowears.ports import In, Out, Power, Spectra
 
 SMOOTHING = (0.25, 0.5, 0.25)  # Cohen's w = 1 Hanning window over frequency
+CHUNK = 16                     # frames per step of McraEstimator.process: its work arrays stay in cache
 
 
 def smooth_frequency(power: np.ndarray, b: tuple[float, float, float] = SMOOTHING,
@@ -61,28 +62,53 @@ def power_spectra(spectra: np.ndarray, out: np.ndarray | None = None) -> np.ndar
     return power
 
 
-def _smooth_time(x: np.ndarray, alpha: float, state: np.ndarray, floor: float | None = None,
-                 out: np.ndarray | None = None) -> np.ndarray:
+def _smooth_time(x: np.ndarray, alpha: float, state: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """``y_t = alpha y_(t-1) + (1 - alpha) x_t`` along axis 0 from ``y_(-1) = state``, in float32.
 
-    The same float32 operations run for every frame, so batch boundaries change nothing.  Values below
-    ``floor`` become 0: a decaying probability would otherwise pass through the float32 subnormal range,
-    where arithmetic is a hundred times slower.  (A frame loop of whole-frame operations: scipy's lfilter
-    gives the same numbers but is several times slower on thousands of short columns.)  ``out`` may be
-    ``x`` itself.
+    The same float32 operations run for every frame, so batch boundaries change nothing.  (A frame loop of
+    whole-frame operations: scipy's lfilter gives the same numbers but is several times slower on
+    thousands of short columns.)  ``out`` may be ``x`` itself.
     """
     a = np.float32(alpha)
     y = np.multiply(x, 1 - a, dtype=np.float32, out=out)
-    if y.shape[0] == 0:
-        return y
     tmp = np.empty(y.shape[1:], np.float32)
-    keep = np.empty(y.shape[1:], bool) if floor is not None else None
     prev = state
     for i in range(y.shape[0]):
         prev = np.add(np.multiply(prev, a, out=tmp), y[i], out=y[i])
-        if keep is not None:
-            # prev * (prev >= floor): the values are >= 0 or NaN, so this is exactly prev[prev < floor] = 0
-            np.multiply(prev, np.greater_equal(prev, floor, out=keep), out=prev)
+    return y
+
+
+def _smooth_presence(present: np.ndarray, alpha: float, state: np.ndarray, floor: float,
+                     out: np.ndarray) -> np.ndarray:
+    """:func:`_smooth_time` of a 0/1 indicator, with values below ``floor`` set to 0 after every frame.
+
+    Without the floor a decaying probability would pass through the float32 subnormal range, where
+    arithmetic is a hundred times slower.  The floor is applied to blocks of frames at once, which gives
+    exactly the numbers of a floor after every frame: a value ``u < floor`` left in place either keeps
+    decaying below the floor (and is zeroed at the block's end) or meets an indicator of 1, where
+    ``alpha u + (1 - alpha)`` rounds to ``1 - alpha`` as ``0 + (1 - alpha)`` does, because ``alpha floor`` is
+    below half a float32 step of ``1 - alpha``.  Blocks are short enough that ``alpha^k floor`` stays a
+    normal number.  When ``alpha`` is too close to 1 for that, the floor goes after every frame.
+    """
+    a = np.float32(alpha)
+    f = np.float32(floor)
+    b = np.float32(1) - a
+    y = np.multiply(present, b, dtype=np.float32, out=out)
+    t = y.shape[0]
+    if a * f < np.spacing(b) / 2:
+        block = 32 if a == 0 else int(max(1, min(32, 25 / np.log10(1 / float(a)))))
+    else:
+        block = 1
+    tmp = np.empty(y.shape[1:], np.float32)
+    keep = np.empty((min(block, t),) + y.shape[1:], bool)
+    prev = state
+    for lo in range(0, t, block):
+        hi = min(t, lo + block)
+        for i in range(lo, hi):
+            prev = np.add(np.multiply(prev, a, out=tmp), y[i], out=y[i])
+        # y * (y >= floor): the values are >= 0 or NaN, so this is exactly y[y < floor] = 0
+        rows = y[lo:hi]
+        np.multiply(rows, np.greater_equal(rows, f, out=keep[:hi - lo]), out=rows)
     return y
 
 
@@ -145,10 +171,19 @@ class McraEstimator:
             return np.zeros(y.shape, np.float32)
         if y.shape[1:] != self.shape:
             raise ValueError(f"power frames must be {self.shape}, got {y.shape[1:]}")
-        # Work arrays kept from call to call: fresh batch-sized arrays would cost page faults every call.
-        if self._work is None or self._work.shape[1] < t:
-            self._work = np.empty((4, t) + self.shape, np.float32)
-            self._flags = np.empty((t,) + self.shape, bool)
+        out = np.empty(y.shape, np.float32)
+        # Chunks of a few frames, one after the other (the estimate does not depend on how frames are
+        # grouped), so that the work arrays stay in the processor's cache between the steps.
+        for lo in range(0, t, CHUNK):
+            self._process(y[lo:lo + CHUNK], out[lo:lo + CHUNK])
+        return out
+
+    def _process(self, y: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`process` of ``t <= CHUNK`` frames, into ``out``."""
+        t = y.shape[0]
+        if self._work is None:     # work arrays kept from call to call: no page faults for fresh arrays
+            self._work = np.empty((4, CHUNK) + self.shape, np.float32)
+            self._flags = np.empty((CHUNK,) + self.shape, bool)
         sf, s, s_min, s_tmp = self._work[:, :t]
         smooth_frequency(y, out=sf)
         first = self.frames == 0
@@ -162,14 +197,14 @@ class McraEstimator:
         last_min, last_tmp = s_min[-1].copy(), s_tmp[-1].copy()
         # speech presence I = S > delta S_min, then its smoothing p (sf is free again: it holds both)
         present = np.greater(s, np.multiply(s_min, np.float32(self.delta), out=sf), out=self._flags[:t])
-        p = _smooth_time(present, self.alpha_p, self.p, floor=np.float32(1e-12), out=sf)
+        p = _smooth_presence(present, self.alpha_p, self.p, 1e-12, out=sf)
         # noise update rate: alpha_d, but never slower than the running mean of the frames seen so far, so
         # that the estimate starts as an average of the first frames rather than one frame's periodogram
         n = self.frames + np.arange(t, dtype=np.float64)
         base = np.minimum(self.alpha_d, n / (n + 1)).astype(np.float32).reshape((t,) + (1,) * (y.ndim - 1))
         rate = np.multiply(1 - base, p, out=s_min)
         rate += base                                                                   # (T, ...)
-        out = np.subtract(np.float32(1), rate)
+        np.subtract(np.float32(1), rate, out=out)
         out *= y
         lam = self.noise
         tmp = np.empty(self.shape, np.float32)
@@ -181,7 +216,6 @@ class McraEstimator:
         self.noise = lam.copy()   # copies: the caller owns the returned frames
         self.s, self.s_min, self.s_tmp, self.p = s[-1].copy(), last_min, last_tmp, p[-1].copy()
         self.frames += t
-        return out
 
     def _minima(self, s: np.ndarray, s_min: np.ndarray, s_tmp: np.ndarray) -> None:
         """Running minima ``S_min`` and ``S_tmp`` of the frames of ``s`` (window restarts every L), into

@@ -79,3 +79,29 @@ def test_estimate_starts_as_the_average_of_the_first_frames():
     np.testing.assert_allclose(noise[3], power[:4].mean(axis=0), rtol=1e-5)
     err = np.abs(db(noise[10]))
     assert np.mean(err < 3.0) > 0.95 and np.median(err) < 1.2
+
+
+def test_presence_floor_in_blocks_is_the_floor_after_every_frame():
+    """The speech-presence smoothing zeroes values below its floor a block of frames at a time: the
+    numbers must be those of the floor after every frame, for any alpha_p (near 1 it falls back)."""
+    from flowears.blocks.noise.mcra import _smooth_presence
+
+    rng = np.random.default_rng(4)
+    # long runs of 0 (p decays through the floor) broken by single 1s
+    present = (rng.random((300, 2, 40)) < 0.03).astype(np.float32)
+    present[:5, 0] = 1.0
+    present[0, 1], present[1, 1] = 0.0, 1.0    # row 1 starts at the floor: below it, then a 1
+    start = np.zeros((2, 40), np.float32)
+    start[1] = 1e-12               # at the floor: from alpha_p 1 - 1e-6, one frame later it is below it
+    for alpha in (0.0, 0.2, 0.5, 0.9, 0.99, 1 - 1e-6):
+        a, f = np.float32(alpha), np.float32(1e-12)
+        want = np.empty_like(present)
+        prev = start.copy()
+        for i in range(present.shape[0]):            # the floor after every frame, written out
+            prev = a * prev + (1 - a) * present[i]
+            prev[prev < f] = 0
+            want[i] = prev
+        got = _smooth_presence(present, alpha, start.copy(), 1e-12, out=np.empty_like(present))
+        np.testing.assert_array_equal(got, want, err_msg=f"alpha_p {alpha}")
+        if alpha == 0.2:
+            assert np.count_nonzero((want > 0) & (want < 1e-6)) > 0 and np.count_nonzero(want == 0) > 1000
