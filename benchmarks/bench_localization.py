@@ -11,6 +11,10 @@ RT60 0.5 s, fan noise at 15 dB SNR; simulated once into the cache), in batches o
 It prints milliseconds of CPU per frame (the process's CPU time, which another job on the machine
 disturbs less than the wall clock; both are shown) and the accuracy of q0 against the scene's truth.
 
+``--against REV`` also times ``loc.SrpPhat`` as it was at git revision REV (its ``blocks/loc`` files
+imported from a temporary folder), side by side in the same run, and says whether the potentials are
+bit-identical: the before/after of speed work on the block.
+
 ``--calibrate`` also re-derives the E_T of eq 6 on the normalised energy scale: for the frames with
 speech it computes the energy on ManyEars C's scale (the weighted-coherence terms summed over all N
 two-sided bins and all pairs, at the direction found) and divides ManyEars' E_T = 600 by the median
@@ -19,7 +23,7 @@ ratio of the two scales.
 BLAS runs on one thread (``OPENBLAS_NUM_THREADS=1`` unless set): the products here are small, and
 OpenBLAS's idle worker threads spin, which costs CPU time on a shared 2-core machine for nothing.
 
-Usage: ``python benchmarks/bench_localization.py [--frames 448] [--calibrate]``
+Usage: ``python benchmarks/bench_localization.py [--frames 448] [--against REV] [--repeats 3] [--calibrate]``
 """
 
 from __future__ import annotations
@@ -69,6 +73,25 @@ def timed(fn, frames: int, batch: int = BATCH):
     cpu = (time.process_time() - c0) / frames * 1e3
     wall = (time.perf_counter() - w0) / frames * 1e3
     return np.concatenate(outs), cpu, wall
+
+
+def srp_phat_at(rev: str):
+    """``loc.SrpPhat``'s module as it was at git revision ``rev``, imported from a temporary package."""
+    import importlib
+    import subprocess
+    import sys
+    import tempfile
+
+    root = Path(__file__).resolve().parent.parent
+    pkg = Path(tempfile.mkdtemp(prefix="flowears-loc-")) / "loc_at_rev"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    for name in ("srp_phat.py", "grid.py", "planar.py"):
+        got = subprocess.run(["git", "show", f"{rev}:blocks/loc/{name}"], cwd=root, capture_output=True, text=True)
+        if got.returncode == 0:
+            (pkg / name).write_text(got.stdout)
+    sys.path.insert(0, str(pkg.parent))
+    return importlib.import_module("loc_at_rev.srp_phat")
 
 
 def truth_directions(truth: dict, frames: int, sample_rate: float) -> tuple[np.ndarray, np.ndarray]:
@@ -129,6 +152,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=448, help="frames to process (default 448, 4.8 s)")
     ap.add_argument("--baseline-frames", type=int, default=128, help="frames for the slow baseline")
     ap.add_argument("--calibrate", action="store_true", help="re-derive E_T on the normalised scale")
+    ap.add_argument("--against", metavar="REV", help="also time loc.SrpPhat as it was at this git revision")
+    ap.add_argument("--repeats", type=int, default=1, help="time loc.SrpPhat (and --against) this many times, "
+                    "alternating, and keep the fastest (the machine is shared)")
     args = ap.parse_args()
 
     from flowears.sim import demo_scene, simulate_cached
@@ -151,9 +177,19 @@ def main() -> None:
     weights, c_w, w_w = timed(lambda a, b: wgt.process(noise[a:b], x[a:b])["weights"], frames)
 
     t0 = time.process_time()
-    srp = start(SrpPhat(), meta, sizes)
+    start(SrpPhat(), meta, sizes)              # the tables, timed once
     setup = time.process_time() - t0
-    pot, c_srp, w_srp = timed(lambda a, b: srp.process(x[a:b], weights[a:b])["potentials"], frames)
+    blocks = {"now": SrpPhat}
+    if args.against:
+        blocks[args.against] = srp_phat_at(args.against).SrpPhat
+    runs: dict[str, tuple] = {}
+    for _ in range(max(1, args.repeats)):
+        for key, cls in blocks.items():
+            b = start(cls(), meta, sizes)
+            got = timed(lambda a, c, b=b: b.process(x[a:c], weights[a:c])["potentials"], frames)
+            if key not in runs or got[1] < runs[key][1]:
+                runs[key] = got
+    pot, c_srp, w_srp = runs["now"]
     nb = min(args.baseline_frames, frames)
     base = start(SrpPhat(method="exhaustive"), meta, sizes)
     pot_b, c_base, w_base = timed(lambda a, b: base.process(x[a:b], weights[a:b])["potentials"], nb)
@@ -168,8 +204,14 @@ def main() -> None:
             ("loc.SrpPhat coarse-to-fine (budget 0.6)", c_srp, w_srp),
             (f"loc.SrpPhat every grid point (baseline, {nb} fr)", c_base, w_base),
             (f"loc.Music (for scale, {nm} frames)", c_mu, w_mu)]
+    if args.against:
+        pot_r, c_r, w_r = runs[args.against]
+        rows.insert(4, (f"loc.SrpPhat at {args.against} (same run)", c_r, w_r))
     for name, c, w in rows:
         print(f"{name:44s} {c:12.3f} {w:13.3f} {c / budget:11.3f}")
+    if args.against:
+        print(f"loc.SrpPhat now against {args.against}: {c_r / c_srp:.2f} times faster (CPU, best of "
+              f"{max(1, args.repeats)}); potentials bit-identical: {np.array_equal(pot, pot_r)}")
     print(f"SrpPhat start-up (tables): {setup * 1e3:.0f} ms; speed-up over the baseline: {c_base / c_srp:.1f}x")
     ua, ub = pot[:nb, :, :3].astype(np.float64), pot_b[:, :, :3].astype(np.float64)
     ua /= np.linalg.norm(ua, axis=-1, keepdims=True)

@@ -89,6 +89,14 @@ class SrpTables:
         ``(P, 3)`` ``(p_j - p_i) / c``: a pair's delay from direction u is ``u . d``, seconds.
     pair_offsets : numpy.ndarray
         ``(P,)`` ``p * L``, each pair's offset in a frame's correlations.
+    coarse_windows : tuple of numpy.ndarray
+        The coarse queries as :func:`_coarse_bounds` reads them: ``a`` and ``b`` ``(W,)``, the rows of the
+        distinct windows in its frame-minor table of levels 1 and up (``(level - 1) * P * L + p * L + l``),
+        and ``which`` ``(P * Gc,)``, each pair's and cell's window (pair-major).
+    cell_index, cell_frac : numpy.ndarray
+        ``(Gc, C, P)``: ``fine_index`` and ``fine_frac`` of each coarse cell's members.
+    pair_columns : numpy.ndarray
+        ``(3, P, 1)``: the components of ``pair_vectors``, each contiguous.
     """
 
     bins: np.ndarray
@@ -108,8 +116,7 @@ class SrpTables:
     max_filter: tuple[np.ndarray, np.ndarray] | None = None
     pair_vectors: np.ndarray | None = None
     pair_offsets: np.ndarray | None = None
-    coarse_a_pm: np.ndarray | None = None
-    coarse_b_pm: np.ndarray | None = None
+    coarse_windows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     cell_index: np.ndarray | None = None
     cell_frac: np.ndarray | None = None
     pair_columns: np.ndarray | None = None
@@ -218,13 +225,15 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
         f_base = f_level * (p * lags) + (np.arange(p) * lags)[:, None]
         filt = ((f_base + f_lo).ravel(), (f_base + f_hi - (1 << f_level) + 1).ravel())
         levels = max(levels, int(f_level.max()) + 1)
-    # the same queries pair-major, as rows of a (levels * P * L, T) table (:func:`_coarse_bounds`)
+    # the same queries pair-major, each distinct window once, as rows of the table of levels 1 and up of
+    # :func:`_coarse_bounds` (every window spans two lags at least)
     gc = hier.coarse.size
-    coarse_a_pm = coarse_a.reshape(gc, p).T.ravel()
-    coarse_b_pm = coarse_b.reshape(gc, p).T.ravel()
+    pm = np.stack([coarse_a.reshape(gc, p).T.ravel(), coarse_b.reshape(gc, p).T.ravel()], axis=1) - p * lags
+    windows, which = np.unique(pm, axis=0, return_inverse=True)
+    coarse_windows = (windows[:, 0].copy(), windows[:, 1].copy(), which.ravel())
     return SrpTables(bins, omega, pairs, scaled, float(lag0), float(lag_step), lags, transform, hier,
                      fine_index, fine_frac, coarse_a, coarse_b, levels, filt, d, np.arange(p) * lags,
-                     coarse_a_pm, coarse_b_pm, fine_index[hier.members], fine_frac[hier.members],
+                     coarse_windows, fine_index[hier.members], fine_frac[hier.members],
                      np.ascontiguousarray(d.T)[:, :, None])
 
 
@@ -250,14 +259,16 @@ def weighted_phat(spectra: np.ndarray, weights: np.ndarray | None,
         numpy's complex multiply rounds differently in its vector loop and its tail loop, which would make
         results depend on the batch size.)
     """
-    x = np.asarray(spectra)[..., bins].transpose(1, 0, 2)
+    # a band is a run of bins: a slice reads them without the copy of fancy indexing
+    band = slice(int(bins[0]), int(bins[-1]) + 1) if bins.size == bins[-1] - bins[0] + 1 else bins
+    x = np.asarray(spectra)[..., band].transpose(1, 0, 2)
     re = np.ascontiguousarray(x.real, dtype=np.float32)
     im = np.ascontiguousarray(x.imag, dtype=np.float32)
     scale = np.sqrt(re * re + im * im)
     scale += np.float32(EPS)
     np.divide(np.float32(1.0), scale, out=scale)
     if weights is not None:
-        w = np.asarray(weights, dtype=np.float32)[..., bins].transpose(1, 0, 2)
+        w = np.asarray(weights)[..., band].astype(np.float32).transpose(1, 0, 2)
         # bins weighted below 1e-6 count for nothing; dropping them keeps products out of the float32
         # subnormal range, where arithmetic is a hundred times slower
         scale *= np.where(w >= np.float32(1e-6), w, np.float32(0))
@@ -473,12 +484,13 @@ def max_filter(r: np.ndarray, tables: SrpTables) -> np.ndarray:
     return _range_max(_range_max_table(r, tables.levels), *tables.max_filter).reshape(t, p, l)
 
 
-def pair_sum(x: np.ndarray) -> np.ndarray:
+def pair_sum(x: np.ndarray, overwrite: bool = False) -> np.ndarray:
     """Sum over the leading (pair) axis of ``(P, ...)`` in the order numpy sums a contiguous last axis.
 
     numpy adds up to 128 numbers with eight interleaved partial sums, combined as a tree, then adds the rest
     one by one; the same operations on whole pair-major arrays give the bits of ``x.T.sum(-1)`` without
-    numpy's per-row overhead.  Longer axes fall back to numpy.
+    numpy's per-row overhead.  Longer axes fall back to numpy.  ``overwrite``: ``x`` is a temporary whose
+    first rows may hold the partial sums.
     """
     n = x.shape[0]
     if n > 128:
@@ -489,7 +501,7 @@ def pair_sum(x: np.ndarray) -> np.ndarray:
             s += x[i]
         return s
     m = n - n % 8
-    acc = x[:8].copy()
+    acc = x[:8] if overwrite else x[:8].copy()
     for i in range(8, m, 8):
         acc += x[i:i + 8]
     a = acc[0::2] + acc[1::2]                # r0 + r1, r2 + r3, r4 + r5, r6 + r7
@@ -503,21 +515,25 @@ def pair_sum(x: np.ndarray) -> np.ndarray:
 def _coarse_bounds(r: np.ndarray, tables: SrpTables) -> np.ndarray:
     """Upper bounds of the interpolated energy of each coarse cell's fine points: ``(T, Gc)``.
 
-    Frame-minor layout: the range-maximum table is ``(levels * P * L, T)``, so every query gathers one row
-    of T values and the sum over pairs runs over whole rows.
+    Frame-minor layout: the range-maximum table is ``(levels - 1) * P * L`` rows of T values (from level 1:
+    every window spans at least two lags), each distinct window's maximum is computed once, and the sum over
+    pairs runs over whole rows.
     """
     t, p, l = r.shape
     n = p * l
-    table = np.empty((tables.levels, n, t), dtype=np.float32)
-    table[0] = r.reshape(t, n).T
-    for j in range(1, tables.levels):
-        s = 1 << (j - 1)
+    flat = r.reshape(t, n).T                                            # (P L, T) view
+    table = np.empty((tables.levels - 1, n, t), dtype=np.float32)
+    np.maximum(flat[:-1], flat[1:], out=table[0, :-1])
+    table[0, -1] = flat[-1]
+    for j in range(1, tables.levels - 1):
+        s = 1 << j
         np.maximum(table[j - 1, :n - s], table[j - 1, s:], out=table[j, :n - s])
         table[j, n - s:] = table[j - 1, n - s:]
     rows = table.reshape(-1, t)
-    va = rows.take(tables.coarse_a_pm, axis=0)
-    np.maximum(va, rows.take(tables.coarse_b_pm, axis=0), out=va)
-    bound = pair_sum(va.reshape(p, -1, t))                              # (Gc, T)
+    a, b, which = tables.coarse_windows
+    va = rows.take(a, axis=0)
+    np.maximum(va, rows.take(b, axis=0), out=va)                        # each distinct window's maximum
+    bound = pair_sum(va.take(which, axis=0).reshape(p, -1, t), overwrite=True)   # (Gc, T)
     return np.ascontiguousarray(bound.T)
 
 
@@ -593,10 +609,46 @@ def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.nda
     np.multiply(f, tg[:2], out=terms[3:5])               # R'' g1 g1, R'' g1 g2
     np.multiply(d2, tg[1], out=f)
     np.multiply(f, tg[1], out=terms[5])                  # R'' g2 g2
-    sums = pair_sum(terms.transpose(1, 0, 2))            # (7, T)
+    sums = pair_sum(terms.transpose(1, 0, 2), overwrite=True)    # (7, T)
     sums[3] -= sums[6]                                   # the Hessian's curvature term - sum R' tau
     sums[5] -= sums[6]
     return sums[:6]
+
+
+def _energy_at(r: np.ndarray, u: np.ndarray, tables: SrpTables, base: np.ndarray) -> np.ndarray:
+    """``(T,)`` float64: the energy of :func:`_energy_derivatives` alone (the same bits, a third of the work)."""
+    l = r.shape[2]
+    vec = u.T.copy()[:, None, :]                                               # (3 comp, 1, T)
+    cols = tables.pair_columns
+    tau = vec[0] * cols[0]
+    tau += vec[1] * cols[1]
+    tau += vec[2] * cols[2]
+    x = tau - tables.lag0
+    x *= 1.0 / tables.lag_step
+    lo = np.floor(x)
+    np.fmax(lo, 1.0, out=lo)
+    np.fmin(lo, l - 3.0, out=lo)
+    f = x - lo
+    i1 = lo.astype(np.int64)
+    i1 += base
+    v = r.reshape(-1).take(i1 + _CUBIC_TAPS).astype(np.float64)
+    vm, v0, v1, v2 = v
+    half = v[2:] - vm
+    half *= 0.5
+    w = v[1:] * _C2_WEIGHTS
+    c2 = vm - w[0]
+    c2 += w[1]
+    c2 -= w[2]
+    c3 = v0 - v1
+    c3 *= 1.5
+    c3 += half[1]
+    val = f * c3
+    val += c2
+    val *= f
+    val += half[0]
+    val *= f
+    val += v0
+    return pair_sum(val, overwrite=True)
 
 
 def _pair_frame_offsets(tables: SrpTables, t: int, lags: int) -> np.ndarray:
@@ -621,7 +673,7 @@ def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> 
     e1, e2 = tangent_basis(u)
     frame = np.stack((u, e1, e2))                                      # (3, T, 3): u, e1, e2
     state = _energy_derivatives(r, u, e1, e2, tables, base)            # (6, T)
-    for _ in range(steps):
+    for k in range(steps):
         val, g1, g2, h11, h12, h22 = state
         det = h11 * h22 - h12 * h12
         concave = (h11 < 0) & (det > 0)
@@ -639,6 +691,11 @@ def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> 
         u, e1, e2 = frame
         cand = u + step[0][:, None] * e1 + step[1][:, None] * e2
         cand /= np.sqrt(np.sum(cand * cand, axis=1, keepdims=True))
+        if k == steps - 1:
+            # the last step needs only the energy: no derivatives, no tangent plane to move on from
+            new_val = _energy_at(r, cand, tables, base)
+            ok = new_val >= val
+            return np.where(ok[:, None], cand, u), np.where(ok, new_val, val).astype(np.float32)
         c1, c2 = tangent_basis(cand)
         new = _energy_derivatives(r, cand, c1, c2, tables, base)
         ok = new[0] >= val
@@ -1013,5 +1070,5 @@ class SrpPhat(Block):
 
 
 __all__ = ["SrpPhat", "SrpTables", "make_tables", "band_bins", "weighted_phat", "cross_spectra", "correlations",
-           "cross_correlations", "CrossSpectrumSmoother", "search", "remove_source", "project_out", "probabilities",
-           "srp_phat", "icosphere"]
+           "cross_correlations", "CrossSpectrumSmoother", "search", "remove_source", "mean_weights", "project_out",
+           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere"]

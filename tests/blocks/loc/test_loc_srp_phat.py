@@ -7,6 +7,7 @@ from loc_planewave import TETRA4, C, angle_deg, plane_wave, random_directions, s
 from flowears.arrays import MicArray
 from flowears.block import BlockError, StreamMeta
 from flowears.blocks.loc import SrpPhat
+from flowears.blocks.loc import grid as sp_grid
 from flowears.blocks.loc import srp_phat as sp
 from flowears.testing import run_block
 
@@ -229,3 +230,45 @@ def test_geometry_uncertainty_max_filter():
     x = plane_wave(pos + rng.normal(0, 0.004, pos.shape), u, 48000, 1024, 4, rng).astype(np.complex64)
     out = sp.srp_phat(x, None, tables, count=1)
     assert np.all(angle_deg(out[:, 0, :3], u) < 3.0)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_pair_sum_gives_the_bits_of_numpys_sum_over_a_contiguous_axis(dtype):
+    rng = np.random.default_rng(12)
+    for n in (1, 3, 7, 8, 13, 28, 120, 131):
+        # magnitudes spread over many octaves, so that any other order of the additions rounds differently
+        x = (rng.standard_normal((n, 5, 7)) * np.exp(3 * rng.standard_normal((n, 5, 7)))).astype(dtype)
+        want = np.ascontiguousarray(np.moveaxis(x, 0, -1)).sum(axis=-1)
+        np.testing.assert_array_equal(sp.pair_sum(x), want)
+        np.testing.assert_array_equal(sp.pair_sum(x.copy(), overwrite=True), want)
+
+
+def test_coarse_bounds_are_the_sums_of_each_pairs_maxima_over_its_cells_lags():
+    rng = np.random.default_rng(13)
+    tables = sp.make_tables(positions("cube8"), 48000, 1024)
+    p, lags = len(tables.pairs), tables.lags
+    r = rng.standard_normal((5, p, lags)).astype(np.float32)
+    lag = tables.fine_index - np.arange(p) * lags                   # (G, P): the lag below each delay
+    cells = tables.grid.members
+    lo, hi = lag[cells].min(axis=1), lag[cells].max(axis=1) + 1      # (Gc, P): linear interpolation reads both
+    peak = np.empty((5, len(cells), p), np.float32)
+    for c in range(len(cells)):
+        for q in range(p):
+            peak[:, c, q] = r[:, q, lo[c, q]:hi[c, q] + 1].max(axis=1)
+    np.testing.assert_array_equal(sp._coarse_bounds(r, tables), peak.sum(axis=-1))
+    # and they bound every fine point of their cell
+    e = sp._sample_fine(r, tables, np.broadcast_to(np.arange(tables.grid.fine.size), (5, tables.grid.fine.size)))
+    assert np.all(e[:, cells] <= sp._coarse_bounds(r, tables)[:, :, None] + 1e-5)
+
+
+def test_energy_alone_is_the_energy_of_the_newton_step():
+    rng = np.random.default_rng(14)
+    tables = sp.make_tables(positions("manyears_robot8"), 48000, 1024)
+    r = rng.standard_normal((9, len(tables.pairs), tables.lags)).astype(np.float32)
+    u = random_directions(9, rng)
+    e1, e2 = sp_grid.tangent_basis(u)
+    base = sp._pair_frame_offsets(tables, 9, tables.lags)
+    full = sp._energy_derivatives(r, u, e1, e2, tables, base)
+    np.testing.assert_array_equal(sp._energy_at(r, u, tables, base), full[0])
+    np.testing.assert_allclose(full[0], sp._sample_cubic(r, sp._lag_positions(u[:, None, :], tables))[:, 0],
+                               rtol=1e-5, atol=1e-5)
