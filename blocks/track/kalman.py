@@ -142,7 +142,7 @@ class KalmanBank:
 
     def update(self, obs: np.ndarray, p_pair: np.ndarray, p_seen: np.ndarray) -> None:
         """PDA correction of each filter with the assignment probabilities ``p_pair`` ``(n, Q)``."""
-        if not obs.shape[0] or not np.any(p_seen > 0.0):
+        if not obs.shape[0] or not np.maximum.reduce(p_seen) > 0.0:
             return
         u = self.x[:, :3]
         innov = obs[None, :, :] - u[:, None, :]                    # (n, Q, 3)
@@ -160,7 +160,7 @@ class KalmanBank:
         P = beta0 * P
         P += p_c
         P += k @ spread @ kt
-        P += P.transpose(0, 2, 1).copy()
+        P = P + P.transpose(0, 2, 1)
         P *= 0.5
         self.P = P
         self._project()

@@ -181,23 +181,30 @@ class TrackerCore:
         if not n and not nq:
             self.last_p_pair, self.last_p_h2 = _NO_PAIR, _NO_PROB
             return
-        if nq:
-            obs = np.array(obs_rows)
-            prob = np.array(probs)
-            log_p = np.log(prob)
-            log_h0 = np.log1p(-prob) + self._log_false                    # eqs 17-18, H0
-            log_h2 = log_p + self._log_new                                 # eqs 17-18, H2
-        else:
-            obs = _NO_OBS
         if n:
             p0, pia = cfg.p0, cfg.p_inactive_active
             gain = cfg.p_active_active - pia
             a_prior = [pia + gain * a for a in self.a_post]                                       # eq 20
             e_prior = [s + (1.0 - s) * p0 * e / (1.0 - (1.0 - p0) * e)
                        for s, e in zip(self.p_seen, self.p_exist)]                                # eq 24
+            p_obs = [max(e * a, 1e-300) for e, a in zip(e_prior, a_prior)] if nq else []          # eq 19
+        if nq:
+            obs = np.array(obs_rows)
+            # one array for the logarithms: P_q, P(Obs_s), then -P_q for log1p
+            values = np.array(probs + p_obs + [-p for p in probs]) if n else np.array(probs + [-p for p in probs])
+            m = values.size - nq
+            prob = values[:nq]
+            logs = np.log(values[:m])
+            log_p = logs[:nq]
+            log_h0 = np.log1p(values[m:])
+            log_h0 += self._log_false                                      # eqs 17-18, H0
+            log_h2 = log_p + self._log_new                                 # eqs 17-18, H2
+        else:
+            obs = _NO_OBS
+        if n:
             self.bank.predict()
             if nq:
-                log_obs = np.log(np.array([max(e * a, 1e-300) for e, a in zip(e_prior, a_prior)]))  # eq 19
+                log_obs = logs[nq:]
                 log_pair = self.bank.log_likelihood(obs).T                 # eq 17, H1
                 log_pair += log_p[:, None]
                 log_pair += log_obs[None, :]                               # eq 18, H1
@@ -222,7 +229,7 @@ class TrackerCore:
         else:
             p_h2 = np.exp(log_h2 - np.logaddexp(log_h0, log_h2))
             self.last_p_pair, self.last_p_h2 = np.zeros((nq, 0)), p_h2
-        if nq and p_h2.max() > cfg.new_threshold:
+        if nq and np.maximum.reduce(p_h2) > cfg.new_threshold:
             self._create(obs, p_h2)
         if self.ids:
             self._output(out)
