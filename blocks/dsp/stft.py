@@ -10,6 +10,8 @@ from flowears.blocks.dsp.windows import WINDOWS, analysis_window, synthesis_wind
 from flowears.params import Param
 from flowears.ports import In, Out, Samples, SourceAudio, SourceSpectra, Spectra
 
+CHUNK = 8   # frames per FFT call of Stft: its float64 work arrays (M x CHUNK x N) stay in the L2 cache
+
 
 class Stft(Block):
     """Frames the hop-sized sample stream, windows each frame and takes its FFT.
@@ -42,7 +44,7 @@ class Stft(Block):
         self._hop = hop
         self._win = analysis_window(self.window, self.frame, hop).astype(np.float32)
         self._buf = np.zeros((ctx.sizes["M"], self.frame - hop), np.float32)
-        self._frames = np.empty((0, ctx.sizes["M"], self.frame))   # windowed frames, grown to the largest T
+        self._frames = np.empty((ctx.sizes["M"], CHUNK, self.frame))   # windowed frames, float64
 
     def process(self, samples: np.ndarray) -> dict[str, np.ndarray]:
         t, m, h = samples.shape
@@ -55,15 +57,18 @@ class Stft(Block):
         signal[:, :keep] = self._buf
         signal[:, keep:].reshape(m, t, h)[...] = samples.transpose(1, 0, 2)
         frames = np.lib.stride_tricks.sliding_window_view(signal, n, axis=1)[:, ::h][:, :t]   # (M, T, N) view
-        if self._frames.shape[0] < t:
-            self._frames = np.empty((t, m, n))
-        # The window product rounded to float32 (as X = rfft(w x) of float32 frames), stored as float64 in
-        # (T, M, N) order: the double-precision FFT of exactly those values, cast to complex64, is what
-        # numpy.fft.rfft gives for float32 input (it computes in double), about twice as fast.
-        windowed = np.multiply(frames.transpose(1, 0, 2), self._win, out=self._frames[:t], dtype=np.float32)
-        spectra = scipy.fft.rfft(windowed, axis=-1).astype(np.complex64)
+        # The window product rounded to float32 (as X = rfft(w x) of float32 frames), stored as float64: the
+        # double-precision FFT of exactly those values, cast to complex64, is what numpy.fft.rfft gives for
+        # float32 input (it computes in double), about twice as fast.  A few frames at a time, so that the
+        # double-precision arrays stay in the processor's cache.
+        spectra = np.empty((m, t, n // 2 + 1), np.complex64)
+        for lo in range(0, t, CHUNK):
+            hi = min(t, lo + CHUNK)
+            windowed = np.multiply(frames[:, lo:hi], self._win, out=self._frames[:, :hi - lo], dtype=np.float32)
+            np.copyto(spectra[:, lo:hi], scipy.fft.rfft(windowed, axis=-1), casting="same_kind")
         self._buf = signal[:, signal.shape[1] - keep:].copy()
-        return {"spectra": spectra}
+        # (T, M, K) as a view of (M, T, K) memory, the layout the downstream blocks have always been given
+        return {"spectra": spectra.transpose(1, 0, 2)}
 
 
 class Istft(Block):
