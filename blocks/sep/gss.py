@@ -40,7 +40,7 @@ from flowears.ports import In, Out, SourceSpectra, Spectra, Tracks
 # Floor of ||X||^2 / M in the decorrelation step: keeps silent bins finite without changing the
 # normalisation of any audible signal (16-bit quantisation noise alone gives ~1e-6 with N = 1024).
 _NORM_FLOOR = np.float32(1e-15)
-_CHUNK = 16  # frames whose steering vectors are computed at once (bounds the memory: 4 MB for 8 sources)
+_CHUNK = 4  # frames whose steering vectors are computed at once (more: slower, out of the CPU cache)
 
 
 def adapt_per_bin(w: np.ndarray, a: np.ndarray, x: np.ndarray, mu: float, j1_weight: float,
@@ -124,23 +124,22 @@ class GeometricSourceSeparation:
         return np.ascontiguousarray(np.einsum("ksr,rmk->smk", inv, ac.conj()) / m, dtype=np.complex64)
 
     def _buffers(self, n: int) -> dict[str, np.ndarray]:
-        """Work arrays of :meth:`adapt` for ``n`` active sources, allocated once per ``n``."""
+        """Work arrays of :meth:`_adapt` for ``n`` active sources, allocated once per ``n``."""
         b = self._work.get(n)
         if b is None:
-            m, k = self.m, self.k
+            m, k, c64 = self.m, self.k, np.complex64
             b = self._work[n] = {
-                "wx": np.empty((n, m, k), np.complex64), "wa": np.empty((n, n, m, k), np.complex64),
-                "c": np.empty((n, n, k), np.complex64), "yy": np.empty((n, k), np.complex64),
-                "e": np.empty((n, k), np.complex64), "rest": np.empty((n, k), np.float32),
+                "prod": np.empty((n, n + 1, m, k), c64), "wv": np.empty((n, n + 1, k), c64),
+                "coef": np.empty((n, n + 1, k), c64), "terms": np.empty((n, n + 2, m, k), c64),
+                "v": np.empty((_CHUNK, n + 1, m, k), c64), "vc": np.empty((_CHUNK, n + 1, m, k), c64),
+                "yy": np.empty((n, k), c64), "rest": np.empty((n, k), np.float32),
                 "total": np.empty(k, np.float32), "nrm": np.empty(k, np.float32),
                 # constants of the step for n sources (float32, as the arrays they scale)
                 "geo": np.float32(2 / self.m * min(self.mu, 0.5 / n)),
                 "shrink": np.float32(1 - self.regularization * self.mu)}
         return b
 
-    def adapt(self, w: np.ndarray, a: np.ndarray, x: np.ndarray, power: np.ndarray | None = None,
-              xc: np.ndarray | None = None, ac: np.ndarray | None = None, out: np.ndarray | None = None
-              ) -> np.ndarray:
+    def adapt(self, w: np.ndarray, a: np.ndarray, x: np.ndarray, power: np.ndarray | None = None) -> np.ndarray:
         """Separate one frame and take one gradient step (eqs 35-42).
 
         Parameters
@@ -154,57 +153,67 @@ class GeometricSourceSeparation:
         power : numpy.ndarray, optional
             ``(K,)`` microphone power ``||X||^2 / M`` that normalises the decorrelation step
             (default: this frame's).
-        xc, ac : numpy.ndarray, optional
-            ``conj(x)`` and ``conj(a)`` when the caller has them (computed here otherwise).
-        out : numpy.ndarray, optional
-            ``(S', K)`` complex64 array that receives the result.
 
         Returns
         -------
         numpy.ndarray
             ``(S', K)`` complex64 separated spectra ``Y = W X`` (before the step).
         """
-        m, n = self.m, a.shape[0]
+        n = a.shape[0]
+        v = np.concatenate([np.asarray(x, np.complex64)[None], a]).astype(np.complex64)
+        vc = np.conj(v)
+        if power is None:
+            power = (v[0] * vc[0]).real.sum(axis=0) * np.float32(1 / self.m)
+        y = np.empty((n, self.k), np.complex64)
+        self._adapt(w, v, vc, power, y)
+        return y
+
+    def _adapt(self, w: np.ndarray, v: np.ndarray, vc: np.ndarray, power: np.ndarray, y: np.ndarray) -> None:
+        """:meth:`adapt` on ``v = [X; A]`` ``(S'+1, M, K)`` and its conjugate; ``y`` ``(S', K)`` gets ``W X``.
+
+        The products with ``X`` and with each steering vector are one broadcast product, and the
+        update's terms are subtracted in one reduction, in the order of eq 39 term by term.
+        """
+        m, n = self.m, w.shape[0]
         b = self._buffers(n)
-        wx, yy = b["wx"], b["yy"]
-        xc = np.conj(x) if xc is None else xc
-        ac = np.conj(a) if ac is None else ac
-        np.multiply(w, x, out=wx)
-        y = np.sum(wx, axis=1, out=np.empty((n, self.k), np.complex64) if out is None else out)   # eq 35
-        np.multiply(y, np.conjugate(y, out=yy), out=yy)
+        wv = np.sum(np.multiply(w[:, None], v[None], out=b["prod"]), axis=2, out=b["wv"])   # [W X | W A]
+        y[...] = wv[:, 0]                                               # eq 35, (S', K)
+        yy = np.multiply(y, np.conjugate(y, out=b["yy"]), out=b["yy"])
         p = yy.real                                                     # |Y|^2, (S', K)
         total = np.sum(p, axis=0, out=b["total"])
-        nx = (x * xc).real.sum(axis=0) * np.float32(1 / m) if power is None else power   # ||X||^2 / M
         # Eq 39 divides by ||Rxx||^2 = ||X||^4. In the normalised coordinates that is (||X||^2/M)^2; using
         # max(||X||^2/M, sum |Y|^2) instead is the same while the outputs carry no more power than a
         # microphone, and bounds the relative step by 4 mu j1_weight when they carry more (no divergence).
-        nrm = np.maximum(np.maximum(nx, total, out=b["nrm"]), _NORM_FLOOR, out=b["nrm"]).astype(np.float64)
+        nrm = np.maximum(np.maximum(power, total, out=b["nrm"]), _NORM_FLOOR, out=b["nrm"]).astype(np.float64)
         nrm *= nrm
         scale = np.divide(4 / m * self.j1_weight * self.mu, nrm, out=nrm)   # float64: no underflow
+        coef = b["coef"]
         # Decorrelation (eqs 36, 40-42): (Ryy - diag Ryy) Y = Y * (sum of the other |Y_r|^2).
         rest = np.subtract(total, p, out=b["rest"])
         rest *= scale.astype(np.float32)
-        e = np.multiply(y, rest, out=b["e"])
+        np.multiply(y, rest, out=coef[:, 0])
         # Geometric constraint (eq 37): (W A - I) A^H, normalised by M; computed before W changes.
-        c = np.sum(np.multiply(w[:, None, :, :], a[None, :, :, :], out=b["wa"]), axis=2, out=b["c"])
-        c.reshape(n * n, self.k)[:: n + 1] -= 1                         # (W A)[s, r] - I
+        wv.reshape(n * (n + 1), self.k)[1:: n + 2] -= 1                 # (W A)[s, s] - 1
         # The geometric step contracts W A - I by (1 - 2 mu eig(A^H A)/M) and eig <= S': bounded for stability.
-        c *= b["geo"]
+        np.multiply(wv[:, 1:], b["geo"], out=coef[:, 1:])
         # Update (eq 39): W <- (1 - lambda mu) W - mu (grad J1 + grad J2).
-        w *= b["shrink"]
-        w -= np.multiply(e[:, None, :], xc, out=wx)
-        for r in range(n):
-            w -= np.multiply(c[:, r, None, :], ac[r], out=wx)
-        return y
+        terms = b["terms"]
+        np.multiply(w, b["shrink"], out=terms[:, 0])
+        np.multiply(coef[:, :, None, :], vc[None], out=terms[:, 1:])
+        np.subtract.reduce(terms, axis=1, out=w)
 
     # ------------------------------------------------------------------- frames
-    def _follow_power(self, nx: np.ndarray, new_part: np.ndarray) -> None:
-        """Running microphone power: ``a P + (1 - a) nx``, floored; ``new_part`` is ``(1 - a) nx``."""
+    def _follow_power(self, nx: np.ndarray) -> None:
+        """Running microphone power from this frame's ``||X||^2 / M`` ``nx`` ``(K,)``.
+
+        It weighs loud frames more than quiet ones (noise, reverberation tails), as a covariance over
+        time would; it runs whether or not sources are tracked.
+        """
         if self.power is None:
             self.power = nx.copy()
         else:   # the floor also keeps it from turning subnormal
             self.power *= self.norm_smoothing
-            self.power += new_part
+            self.power += (1 - self.norm_smoothing) * nx
             np.maximum(self.power, _NORM_FLOOR, out=self.power)
 
     def step(self, x: np.ndarray, tracks: np.ndarray) -> np.ndarray:
@@ -227,21 +236,15 @@ class GeometricSourceSeparation:
     def process(self, spectra: np.ndarray, tracks: np.ndarray) -> np.ndarray:
         """Frames ``(T, M, K)`` with tracks ``(T, S, 5)``: separated ``(T, S, K)`` complex64.
 
-        Frame by frame as :meth:`step` would, with what does not recurse done for the whole batch:
-        the microphone powers, ``conj(X)``, and the steering vectors (a track moves every frame).
-        Within a run of frames with the same slot ids, the active rows stay gathered.
+        Frame by frame as :meth:`step` would; within a run of frames with the same slot ids the
+        active rows stay gathered, and the steering vectors, conjugates and microphone powers of a
+        few frames are computed at once (a track moves every frame).
         """
         t_total = spectra.shape[0]
         out = np.zeros((t_total, self.s, self.k), np.complex64)
-        if t_total == 0:
-            return out
         x = np.asarray(spectra, np.complex64)
-        xc = np.conj(x)
-        # The running microphone power weighs loud frames more than quiet ones (noise, reverberation
-        # tails), as a covariance over time would; it runs whether or not sources are tracked.
-        nx = (x * xc).real.sum(axis=1) * np.float32(1 / self.m)           # (T, K)
-        new_part = (1 - self.norm_smoothing) * nx
         ids = np.rint(tracks[:, :, 0]).astype(np.int64)
+        inv_m = np.float32(1 / self.m)
         for t0, t1 in slot_runs(ids):
             new, active = slot_changes(ids[t0], self.ids)
             if np.any(ids[t0] != self.ids):
@@ -249,28 +252,31 @@ class GeometricSourceSeparation:
             self.ids = ids[t0]
             act = np.flatnonzero(active)
             if act.size == 0:
-                for t in range(t0, t1):
-                    self._follow_power(nx[t], new_part[t])
+                nx = (x[t0:t1] * np.conj(x[t0:t1])).real.sum(axis=1) * inv_m
+                for t in range(t1 - t0):
+                    self._follow_power(nx[t])
                 continue
             n, fresh = act.size, new[act]
             w = self.w[act]
+            b = self._buffers(n)
             for c0 in range(t0, t1, _CHUNK):
                 c1 = min(c0 + _CHUNK, t1)
-                a = self.steering.vectors(tracks[c0:c1, act, 1:4].reshape(-1, 3))
-                a = a.reshape(c1 - c0, n, self.m, self.k)
-                ac = np.conj(a)
+                v, vc = b["v"][: c1 - c0], b["vc"][: c1 - c0]          # [X; A] per frame and conj
+                v[:, 0] = x[c0:c1]
+                self.steering.vectors(tracks[c0:c1, act, 1:4].reshape(-1, 3), out=v[:, 1:])
+                np.conjugate(v, out=vc)
+                nx = (x[c0:c1] * vc[:, 0]).real.sum(axis=1) * inv_m
                 y = np.empty((c1 - c0, n, self.k), np.complex64)
                 for i in range(c1 - c0):
-                    t = c0 + i
-                    self._follow_power(nx[t], new_part[t])
-                    if t == t0 and fresh.any():
-                        w[fresh] = self.initial_rows(a[0])[fresh]
-                    self.adapt(w, a[i], x[t], self.power, xc[t], ac[i], out=y[i])
+                    self._follow_power(nx[i])
+                    if c0 + i == t0 and fresh.any():
+                        w[fresh] = self.initial_rows(v[0, 1:])[fresh]
+                    self._adapt(w, v[i], vc[i], self.power, y[i])
+                y[:, :, 0] = y[:, :, 0].real                           # DC and Nyquist are real
+                if self.nyquist:
+                    y[:, :, -1] = y[:, :, -1].real
                 out[c0:c1, act] = y
             self.w[act] = w
-        out[:, :, 0] = out[:, :, 0].real
-        if self.nyquist:
-            out[:, :, -1] = out[:, :, -1].real
         return out
 
 

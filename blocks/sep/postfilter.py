@@ -33,6 +33,7 @@ from flowears.ports import In, Out, Power, SourcePower, SourceSpectra, Tracks
 
 _TINY = np.float32(1e-30)   # floor of every power in a denominator
 _XI_MIN = np.float32(1e-3)  # a-priori SNR floor (-30 dB)
+_CHUNK = 16  # frames stepped together: the arrays of a few frames stay in the CPU cache
 _FIRST_FRAME_NOISE = np.float32(0.01)  # a new source's noise without a microphone estimate (-20 dB)
 
 
@@ -179,7 +180,7 @@ class MultiSourcePostFilter:
         b = self._buf.get(n)
         if b is None or b["xi"].shape[0] < frames:
             f32 = np.float32
-            t = max(frames, 64)
+            t = max(frames, _CHUNK)
             b = self._buf[n] = {name: np.empty((t, n, self.k), f32) for name in ("xi", "v", "lg", "xs")}
             b.update({name: np.empty((n, self.k), f32) for name in ("t1", "t2", "t3", "lam", "inv", "gamma")})
             b["above"] = np.empty((n, self.k), bool)
@@ -322,8 +323,9 @@ class MultiSourcePostFilter:
                 power = (y[t0] * np.conj(y[t0])).real + _TINY
                 self._seed(np.flatnonzero(new), power, None if noise is None else noise(t0))
             act = np.flatnonzero(active)
-            if act.size:
-                self._run(y[t0:t1], act, z[t0:t1], gain[t0:t1])
+            for c0 in range(t0, t1, _CHUNK) if act.size else ():
+                c1 = min(c0 + _CHUNK, t1)
+                self._run(y[c0:c1], act, z[c0:c1], gain[c0:c1])
         return z, gain
 
     def process(self, separated: np.ndarray, tracks: np.ndarray, noise: np.ndarray | None = None

@@ -50,13 +50,16 @@ class Steering:
         self._grid = np.concatenate([np.arange(n_hi) * float(_BLOCK), np.arange(_BLOCK)]).astype(np.float32)
         self._n_hi = n_hi
 
-    def vectors(self, directions: np.ndarray) -> np.ndarray:
+    def vectors(self, directions: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Steering vectors for S directions.
 
         Parameters
         ----------
         directions : numpy.ndarray
             ``(S, 3)`` directions (normalised here; a zero vector gives all ones).
+        out : numpy.ndarray, optional
+            complex64 array that receives the result, ``(S, M, K)`` or with the S directions split over
+            several leading axes (any strides).
 
         Returns
         -------
@@ -77,8 +80,11 @@ class Steering:
         np.cos(angle, out=table.real)
         np.sin(angle, out=table.imag)
         n_hi = self._n_hi
-        out = (table[:, :, :n_hi, None] * table[:, :, None, n_hi:]).reshape(d.shape[0], self.m, -1)
-        return np.ascontiguousarray(out[:, :, : self.k])
+        full = (table[:, :, :n_hi, None] * table[:, :, None, n_hi:]).reshape(d.shape[0], self.m, -1)
+        if out is None:
+            return np.ascontiguousarray(full[:, :, : self.k])
+        out[...] = full[:, :, : self.k].reshape(out.shape)
+        return out
 
 
 def array_from(block_array: MicArray | None, meta: StreamMeta, who: str) -> MicArray:
