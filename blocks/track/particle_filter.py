@@ -57,7 +57,7 @@ def _normalise(pos: np.ndarray, vel: np.ndarray, scratch: np.ndarray | None = No
 
 
 NOISE_POOL = 1 << 18
-_add = np.add.reduce      # ndarray.sum without its Python wrapper
+_add, _max = np.add.reduce, np.maximum.reduce      # ndarray.sum and .max without their Python wrappers
 
 
 class ParticleBank:
@@ -176,15 +176,17 @@ class ParticleBank:
 
     def update(self, obs: np.ndarray, p_pair: np.ndarray, p_seen: np.ndarray) -> None:
         """Particle weights (eqs 28-30), position estimate (eq 33) and resampling (eq 34)."""
-        if obs.shape[0] and p_seen.max() > 0.0:
+        if obs.shape[0] and _max(p_seen) > 0.0:
             if self._p is None:
                 self.log_likelihood(obs)
             mix = _einsum("qnf,nq->nf", self._p, p_pair)                 # sum_q P_s(q) p(O_q | x_f)
-            total = _add(mix, axis=1)
-            if not total.min() > 0.0:
-                total[total <= 0.0] = 1.0
-            mix *= (p_seen / total)[:, None]
-            mix += ((1.0 - p_seen) / self.F)[:, None]                     # eqs 29-30
+            F = self.F
+            scale, floor = [], []
+            for ps, total in zip(p_seen.tolist(), _add(mix, axis=1).tolist()):
+                scale.append([ps / (1.0 if total <= 0.0 else total)])
+                floor.append([(1.0 - ps) / F])
+            mix *= np.array(scale)
+            mix += np.array(floor)                                        # eqs 29-30
             mix *= self.w                                                 # eq 28
             mix /= _add(mix, axis=1, keepdims=True)
             self.w = mix
