@@ -238,11 +238,18 @@ def tangent_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors orthogonal to each other and to ``u`` (``(..., 3)``), smooth except at +-x."""
     x, y, z = u[..., 0], u[..., 1], u[..., 2]
     near_x = np.abs(x) > 0.9
-    # e1 = u x ref with ref = (1, 0, 0), or (0, 1, 0) near +-x
-    e1 = np.stack([np.where(near_x, -z, 0.0), np.where(near_x, 0.0, z), np.where(near_x, x, -y)], axis=-1)
-    e1 /= np.sqrt(np.sum(e1 * e1, axis=-1, keepdims=True))
+    # e1 = u x ref with ref = (1, 0, 0), or (0, 1, 0) near +-x (written in place: a Newton step calls this
+    # on a few dozen points, where the cost is the number of numpy calls)
+    e1 = np.empty(np.shape(u))
+    e1[..., 0] = np.where(near_x, -z, 0.0)
+    e1[..., 1] = np.where(near_x, 0.0, z)
+    e1[..., 2] = np.where(near_x, x, -y)
+    e1 /= np.sqrt(np.add.reduce(e1 * e1, axis=-1, keepdims=True))
     a, b, c = e1[..., 0], e1[..., 1], e1[..., 2]
-    e2 = np.stack([y * c - z * b, z * a - x * c, x * b - y * a], axis=-1)      # u x e1
+    e2 = np.empty_like(e1)                                                      # u x e1
+    np.subtract(y * c, z * b, out=e2[..., 0])
+    np.subtract(z * a, x * c, out=e2[..., 1])
+    np.subtract(x * b, y * a, out=e2[..., 2])
     return e1, e2
 
 

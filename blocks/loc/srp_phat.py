@@ -648,7 +648,7 @@ def _energy_at(r: np.ndarray, u: np.ndarray, tables: SrpTables, base: np.ndarray
     val += half[0]
     val *= f
     val += v0
-    return pair_sum(val, overwrite=True)
+    return np.ascontiguousarray(val.T).sum(axis=-1)             # few rows: numpy's own sum is quicker
 
 
 def _pair_frame_offsets(tables: SrpTables, t: int, lags: int) -> np.ndarray:
@@ -690,7 +690,7 @@ def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> 
         step = np.where(newton, step, np.where(concave, step, grad) * scale)
         u, e1, e2 = frame
         cand = u + step[0][:, None] * e1 + step[1][:, None] * e2
-        cand /= np.sqrt(np.sum(cand * cand, axis=1, keepdims=True))
+        cand /= np.sqrt(np.add.reduce(cand * cand, axis=1, keepdims=True))
         if k == steps - 1:
             # the last step needs only the energy: no derivatives, no tangent plane to move on from
             new_val = _energy_at(r, cand, tables, base)
