@@ -99,7 +99,7 @@ class Istft(Block):
         self._syn = synthesis_window(analysis_window(meta.window or "power_complementary", n, hop), hop)
         self._syn = self._syn.astype(np.float32)
         self._acc = np.zeros((ctx.sizes["C"], n - hop), np.float32)
-        # what an all-zero spectrum gives (+0.0 everywhere for pocketfft): empty source slots skip the FFT
+        # what an all-zero spectrum gives (+0.0 everywhere for pocketfft): then empty source slots skip the FFT
         self._zero_frame = scipy.fft.irfft(np.zeros((1, n // 2 + 1), np.complex64), n=n, axis=-1)[0] * self._syn
 
     def process(self, spectra: np.ndarray) -> dict[str, np.ndarray]:
@@ -109,41 +109,47 @@ class Istft(Block):
         t, c, _ = spectra.shape
         n, h = self._n, self._hop
         k = n // h
-        frames = self._frames(spectra)                                       # (T, C, N) float32
         # Overlap-add in hop segments: out[s] = sum over i of frame (s - i)'s segment i, summed oldest first
         # (i = k-1 down to 0) onto zeros and the carried partial sums, as it would be one frame at a time:
         # bit-identical for any T.
         out = np.zeros((t + k - 1, c, h), np.float32)
         out[: k - 1] = self._acc.reshape(c, k - 1, h).transpose(1, 0, 2)
-        parts = frames.reshape(t, c, k, h)
-        for i in reversed(range(k)):
-            out[i: i + t] += parts[:, :, i]
+        live = self._live_rows(spectra)
+        if live is None:
+            parts = self._frames(spectra).reshape(t, c, k, h)
+            for i in reversed(range(k)):
+                out[i: i + t] += parts[:, :, i]
+        else:
+            # Only the rows with a spectrum: an empty slot's frame is +0.0 throughout, and adding +0.0 to a
+            # sum that starts from +0.0 changes no bit, so leaving it out gives the same samples.
+            frame, slot = np.divmod(live, c)
+            rows = spectra.reshape(t * c, -1)[live]
+            parts = scipy.fft.irfft(rows, n=n, axis=-1)
+            parts *= self._syn
+            parts = parts.reshape(-1, k, h)
+            for i in reversed(range(k)):
+                out[frame + i, slot] += parts[:, i]
         self._acc = out[t:].transpose(1, 0, 2).reshape(c, n - h)
         return out[:t]
 
-    def _frames(self, spectra: np.ndarray) -> np.ndarray:
-        """Synthesis-windowed inverse FFTs ``(T, C, N)`` float32, the FFT only of rows that are not all +0."""
+    def _live_rows(self, spectra: np.ndarray) -> np.ndarray | None:
+        """Flat indices (frame * C + slot) of the rows that are not all +0, or None to transform them all."""
         t, c, k = spectra.shape
-        n = self._n
+        if spectra.dtype != np.complex64 or self._zero_frame.view(np.uint32).any():
+            return None
+        rows = np.ascontiguousarray(spectra).reshape(t * c, k)
+        live = np.flatnonzero(rows.view(np.uint64).any(axis=1))   # any bit set: not an empty slot's +0 spectrum
+        return None if live.size > 0.75 * t * c else live
+
+    def _frames(self, spectra: np.ndarray) -> np.ndarray:
+        """Synthesis-windowed inverse FFTs ``(T, C, N)`` float32."""
         if spectra.dtype != np.complex64:
-            return np.fft.irfft(spectra, n=n, axis=-1).astype(np.float32) * self._syn
+            return np.fft.irfft(spectra, n=self._n, axis=-1).astype(np.float32) * self._syn
         # irfft of complex64 in single precision (numpy.fft.irfft does the same for complex64: same values,
         # and each row's values do not depend on the other rows of the call)
-        rows = np.ascontiguousarray(spectra).reshape(t * c, k)
-        live = rows.view(np.uint64).any(axis=1)             # any bit set: not an empty slot's +0 spectrum
-        count = int(np.count_nonzero(live))
-        if count > 0.75 * t * c:
-            frames = scipy.fft.irfft(spectra, n=n, axis=-1)
-            frames *= self._syn
-            return frames
-        frames = np.empty((t * c, n), np.float32)
-        frames[:] = self._zero_frame
-        if count:
-            idx = np.flatnonzero(live)
-            part = scipy.fft.irfft(rows[idx], n=n, axis=-1)
-            part *= self._syn
-            frames[idx] = part
-        return frames.reshape(t, c, n)
+        frames = scipy.fft.irfft(spectra, n=self._n, axis=-1)
+        frames *= self._syn
+        return frames
 
 
 class SourceIstft(Istft):
