@@ -562,7 +562,10 @@ def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.nda
     # pair-major (P, T) arrays: long contiguous loops, and sums over pairs as whole-array operations
     # (pair_sum).  Every value is the same float64 operations in the same order as the textbook
     # expressions in the comments, so the same bits; several are computed at once on stacked arrays.
-    vec = np.stack((e1, e2, u)).transpose(2, 0, 1).copy()[:, :, None, :]     # (3 comp, 3, 1, T)
+    vec = np.empty((3, 3, 1, t))                                               # (3 comp, 3, 1, T)
+    vec[:, 0, 0] = e1.T
+    vec[:, 1, 0] = e2.T
+    vec[:, 2, 0] = u.T
     cols = tables.pair_columns                                                 # (3 comp, P, 1)
     tg = vec[0] * cols[0]                                                      # (3, P, T): g1, g2, tau = d . e1,
     tg += vec[1] * cols[1]                                                     # d . e2, d . u (as dot3)
