@@ -1,6 +1,12 @@
 """Per-frame cost of sep.Gss, sep.PostFilter and sep.DelayAndSum against naive per-bin loops.
 
     python benchmarks/bench_separation.py [--frames 400] [--sources 2] [--array cube8]
+    python benchmarks/bench_separation.py --taps run/taps.npz --against HEAD~3
+
+``--taps`` takes the blocks' inputs from a graph run instead of the synthetic scene
+(``flowears run graphs/manyears.yaml -a input=... --tap stft.spectra --tap track.tracks --tap
+noise.noise``); ``--against REV`` also times the blocks of an older git revision side by side,
+in the same process and interleaved, and checks that both give bit-identical outputs.
 
 The paper's setting by default: 8 microphones, 48 kHz, N = 1024 (K = 513), hop 512, i.e. about
 94 frames per second; the whole graph must stay under a real-time factor of 0.2, about 2.1 ms per
@@ -16,8 +22,13 @@ wall clock also counts the other processes.
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import scipy.special
@@ -123,6 +134,54 @@ def postfilter_per_bin(pf: MultiSourcePostFilter, y: np.ndarray, state: dict) ->
     return gains
 
 
+def revision_blocks(rev: str):
+    """The ``sep`` package of git revision ``rev`` imported under another name (for side-by-side timing)."""
+    root = Path(__file__).resolve().parents[1]
+    name = "sep_" + "".join(c if c.isalnum() else "_" for c in rev)
+    pkg = Path(tempfile.mkdtemp()) / name
+    pkg.mkdir()
+    files = subprocess.run(["git", "ls-tree", "--name-only", f"{rev}:blocks/sep"], cwd=root, check=True,
+                           capture_output=True, text=True).stdout.split()
+    for f in files:
+        if f.endswith(".py"):
+            text = subprocess.run(["git", "show", f"{rev}:blocks/sep/{f}"], cwd=root, check=True,
+                                  capture_output=True, text=True).stdout
+            (pkg / f).write_text(text.replace("flowears.blocks.sep.", f"{name}."))
+    sys.path.insert(0, str(pkg.parent))
+    return importlib.import_module(name)
+
+
+def side_by_side(old, x, trk, noise, meta, repeat: int) -> None:
+    """Time Gss and PostFilter of the working tree and of ``old`` interleaved; compare their outputs."""
+    from flowears.blocks import sep as new
+
+    t_total = x.shape[0]
+    best = {(who, b): math.inf for who in ("old", "new") for b in ("gss", "post")}
+    outs = {}
+    for _ in range(repeat):
+        for who, mod in (("old", old), ("new", new)):
+            t0 = time.process_time()
+            y = run_block(mod.Gss(), {"spectra": x, "tracks": trk}, meta, batch=64)["separated"]
+            t1 = time.process_time()
+            inputs = {"separated": y, "tracks": trk} | ({} if noise is None else {"noise": noise})
+            z = run_block(mod.PostFilter(), inputs, meta, batch=64)["postfiltered"]
+            t2 = time.process_time()
+            best[who, "gss"] = min(best[who, "gss"], t1 - t0)
+            best[who, "post"] = min(best[who, "post"], t2 - t1)
+            outs[who] = (y, z)
+    print(f"\n{'CPU ms/frame':22s} {'old':>8s} {'new':>8s} {'speed-up':>9s}")
+    for b, label in (("gss", "sep.Gss"), ("post", "sep.PostFilter")):
+        o, n = best["old", b] / t_total * 1e3, best["new", b] / t_total * 1e3
+        print(f"{label:22s} {o:8.3f} {n:8.3f} {o / n:8.2f}x")
+    o = (best["old", "gss"] + best["old", "post"]) / t_total * 1e3
+    n = (best["new", "gss"] + best["new", "post"]) / t_total * 1e3
+    print(f"{'Gss + PostFilter':22s} {o:8.3f} {n:8.3f} {o / n:8.2f}x")
+    for i, label in enumerate(("separated", "postfiltered")):
+        a, b = outs["old"][i], outs["new"][i]
+        rms = float(np.sqrt(np.mean(np.abs(a) ** 2))) or 1.0
+        print(f"{label}: bit-identical {np.array_equal(a, b)}, max |difference| / RMS {np.abs(a - b).max() / rms:.1e}")
+
+
 def best_time(fn, repeat: int) -> float:
     best = math.inf
     for _ in range(repeat):
@@ -141,12 +200,30 @@ def main() -> None:
     ap.add_argument("--frame-length", type=int, default=1024)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--baseline-frames", type=int, default=3, help="frames for the slow per-bin baselines")
+    ap.add_argument("--taps", help="taps .npz of a graph run with stft.spectra, track.tracks (and noise.noise)")
+    ap.add_argument("--against", metavar="REV", help="also time the blocks of this git revision, side by side")
     args = ap.parse_args()
 
     arr = MicArray.from_param(args.array)
-    n, fs, t_total = args.frame_length, args.rate, args.frames
-    x, trk = scene(arr, args.sources, t_total, fs, n)
+    n, fs = args.frame_length, args.rate
+    noise = None
+    if args.taps:
+        with np.load(args.taps) as taps:
+            x, trk = taps["stft.spectra"], taps["track.tracks"]
+            noise = taps["noise.noise"] if "noise.noise" in taps.files else None
+        x, trk = x[:args.frames], trk[:args.frames]
+        noise = None if noise is None else noise[:args.frames]
+        n = 2 * (x.shape[-1] - 1)
+        args.sources = trk.shape[1]
+    else:
+        x, trk = scene(arr, args.sources, args.frames, fs, n)
+    t_total = x.shape[0]
     meta = StreamMeta(sample_rate=fs, hop=n // 2, frame_length=n, window="power_complementary", array=arr)
+    if args.against:
+        print(f"{arr.name}: {t_total} frames, {np.mean((trk[:, :, 0] >= 0).sum(axis=1)):.2f} sources on "
+              f"average in {trk.shape[1]} slots; working tree against {args.against}, best of {args.repeat}")
+        side_by_side(revision_blocks(args.against), x, trk, noise, meta, args.repeat)
+        return
     frame_rate = fs / (n // 2)
     print(f"{arr.name}: M={arr.count}, {fs / 1000:g} kHz, N={n} (K={n // 2 + 1}), {args.sources} sources, "
           f"{t_total} frames; {frame_rate:.1f} frames/s, real-time budget {1000 / frame_rate:.2f} ms/frame")

@@ -192,6 +192,7 @@ def test_batch_invariance(block_type):
     one = run_block(block_type(), inputs, mix["meta"], batch=1)["separated"]
     many = run_block(block_type(), inputs, mix["meta"], batch=64)["separated"]
     assert np.array_equal(one, many)
+    assert np.array_equal(one, run_block(block_type(), inputs, mix["meta"], batch=5)["separated"])
     block = block_type()
     again = run_block(block, inputs, mix["meta"])["separated"]
     block.reset()

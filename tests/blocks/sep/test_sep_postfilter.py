@@ -163,6 +163,27 @@ def test_batch_invariance(with_noise):
     assert np.array_equal(first["gain"], block.process(**inputs)["gain"])
 
 
+@pytest.mark.parametrize("reverb_level", [0.0, 1.0])
+def test_batch_invariance_across_minimum_windows_and_with_reverberation(reverb_level):
+    """Batches of any size give the same result as frame by frame, also where a slot's MCRA minimum
+    window restarts inside a batch (every 1.6 s, 150 frames) and with the reverberation term, whose
+    gain feeds the next frame."""
+    mix = mixture(frames=330, noise=0.2, seed=17)
+    u = mix["u"]
+    trk = tracks(330, [(1, u[0]), None, (3, u[1])])
+    trk[40:, 1, 0], trk[40:, 1, 1:4] = 5, direction(120)             # slots start at different frames
+    sep = run_block(Gss(), {"spectra": mix["x"], "tracks": trk}, mix["meta"])["separated"]
+    inputs = {"separated": sep, "tracks": trk}
+    runs = [run_block(PostFilter(reverb_level=reverb_level), inputs, mix["meta"], batch=b) for b in (1, 7, 64)]
+    for out in runs[1:]:
+        for name in ("postfiltered", "gain"):
+            assert np.array_equal(runs[0][name], out[name])
+    step = MultiSourcePostFilter(3, 513, FRAME_RATE, reverb_level=reverb_level)   # the one-frame API
+    ids = np.rint(trk[:, :, 0]).astype(np.int64)
+    gains = np.array([step.step(sep[t], ids[t])[1] for t in range(330)])
+    assert np.array_equal(gains, runs[0]["gain"])
+
+
 def test_four_microphones_at_16_khz_with_512_point_frames():
     arr = MicArray.from_param([[0.1, 0.1, 0.0], [-0.1, 0.1, 0.0], [-0.1, -0.1, 0.0], [0.1, -0.1, 0.05]])
     mix = mixture(arr, sample_rate=16000, n=512, frames=300, directions=((40, 0), (-70, 10)), noise=0.2, seed=16)
