@@ -123,7 +123,7 @@ class Istft(Block):
             # Only the rows with a spectrum: an empty slot's frame is +0.0 throughout, and adding +0.0 to a
             # sum that starts from +0.0 changes no bit, so leaving it out gives the same samples.
             frame, slot = np.divmod(live, c)
-            rows = spectra.reshape(t * c, -1)[live]
+            rows = spectra.reshape(t * c, spectra.shape[-1])[live]
             parts = scipy.fft.irfft(rows, n=n, axis=-1)
             parts *= self._syn
             parts = parts.reshape(-1, k, h)
