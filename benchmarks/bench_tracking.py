@@ -17,8 +17,10 @@ Usage::
     python benchmarks/bench_tracking.py            # about a minute
     python benchmarks/bench_tracking.py --quick    # a few seconds
 
-The real-time budget of the whole graph is 0.2 x 10.7 ms = 2.1 ms a frame; tracking's share is
-about 0.5 ms with 2 sources, Q = 4 and 500 particles.
+The real-time budget of the whole graph is 0.2 x 10.7 ms = 2.1 ms a frame (0.12 x 10.7 = 1.3 ms
+aimed at); tracking's share is 0.16 ms (real-time factor 0.015) with 2 sources, Q = 4 and 500
+particles.  The per-frame cost is mostly the count of numpy calls (about 60 for the particle bank,
+45 for the Kalman bank, 40 for the assignment and bookkeeping), not the arithmetic.
 """
 
 from __future__ import annotations
@@ -88,9 +90,9 @@ def main() -> None:
                 full, ratio = f"{'-':>11s}", f"{'-':>9s}"
             print(f"{cls.__name__:15s} {sources:7d} {q:3d} {count:9.0e} {gated_ms:8.3f} {full} {ratio} "
                   f"{tracked:8d}", flush=True)
-    budget = 0.2 * 1000.0 / META.frame_rate
-    print(f"real-time factor 0.2 of the whole graph = {budget:.2f} ms a frame; tracking target 0.5 ms "
-          "(2 sources, Q = 4, 500 particles)")
+    frame_ms = 1000.0 / META.frame_rate
+    print(f"real-time factor 0.2 of the whole graph = {0.2 * frame_ms:.2f} ms a frame; tracking target "
+          f"{0.015 * frame_ms:.2f} ms (real-time factor 0.015; 2 sources, Q = 4, 500 particles)")
 
 
 if __name__ == "__main__":

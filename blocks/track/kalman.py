@@ -56,13 +56,13 @@ def _tangent_basis(u: np.ndarray) -> np.ndarray:
     """
     rows = u.tolist()
     e1 = [(0.0, -z, y) if abs(z) >= 0.9 else (-y, x, 0.0) for x, y, z in rows]
-    raw = np.array(e1).reshape(-1, 3)
+    raw = np.array(e1)
     norms = np.sqrt(_einsum("nk,nk->n", raw, raw)).tolist()
     basis = []
     for (x, y, z), (a, b, c), m in zip(rows, e1, norms):
         a, b, c = a / m, b / m, c / m
         basis.append(((a, b, c), (y * c - z * b, z * a - x * c, x * b - y * a)))
-    return np.array(basis).reshape(-1, 2, 3)
+    return np.array(basis)
 
 
 class KalmanBank:
