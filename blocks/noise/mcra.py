@@ -62,25 +62,10 @@ def power_spectra(spectra: np.ndarray, out: np.ndarray | None = None) -> np.ndar
     return power
 
 
-def _smooth_time(x: np.ndarray, alpha: float, state: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """``y_t = alpha y_(t-1) + (1 - alpha) x_t`` along axis 0 from ``y_(-1) = state``, in float32.
-
-    The same float32 operations run for every frame, so batch boundaries change nothing.  (A frame loop of
-    whole-frame operations: scipy's lfilter gives the same numbers but is several times slower on
-    thousands of short columns.)  ``out`` may be ``x`` itself.
-    """
-    a = np.float32(alpha)
-    y = np.multiply(x, 1 - a, dtype=np.float32, out=out)
-    tmp = np.empty(y.shape[1:], np.float32)
-    prev = state
-    for i in range(y.shape[0]):
-        prev = np.add(np.multiply(prev, a, out=tmp), y[i], out=y[i])
-    return y
-
-
 def _smooth_presence(present: np.ndarray, alpha: float, state: np.ndarray, floor: float,
                      out: np.ndarray) -> np.ndarray:
-    """:func:`_smooth_time` of a 0/1 indicator, with values below ``floor`` set to 0 after every frame.
+    """``y_t = alpha y_(t-1) + (1 - alpha) x_t`` of a 0/1 indicator along axis 0 from ``y_(-1) = state``, in
+    float32, with values below ``floor`` set to 0 after every frame.
 
     Without the floor a decaying probability would pass through the float32 subnormal range, where
     arithmetic is a hundred times slower.  The floor is applied to blocks of frames at once, which gives
@@ -149,7 +134,8 @@ class McraEstimator:
         z = np.zeros(self.shape, dtype=np.float32)
         self.s, self.s_min, self.s_tmp, self.p, self.noise = z, z.copy(), z.copy(), z.copy(), z.copy()
         self.frames = 0
-        self._work: np.ndarray | None = None     # (4, T) + shape float32 work arrays, grown as needed
+        self._work: np.ndarray | None = None     # (2, CHUNK) + shape float32 work arrays, made once
+        self._mins: np.ndarray | None = None     # (CHUNK, 2) + shape: S_min and S_tmp of each frame
         self._flags: np.ndarray | None = None
 
     def process(self, power: np.ndarray) -> np.ndarray:
@@ -182,9 +168,11 @@ class McraEstimator:
         """:meth:`process` of ``t <= CHUNK`` frames, into ``out``."""
         t = y.shape[0]
         if self._work is None:     # work arrays kept from call to call: no page faults for fresh arrays
-            self._work = np.empty((4, CHUNK) + self.shape, np.float32)
+            self._work = np.empty((2, CHUNK) + self.shape, np.float32)
+            self._mins = np.empty((CHUNK, 2) + self.shape, np.float32)
             self._flags = np.empty((CHUNK,) + self.shape, bool)
-        sf, s, s_min, s_tmp = self._work[:, :t]
+        sf, s = self._work[:, :t]
+        s_min, s_tmp = self._mins[:t, 0], self._mins[:t, 1]
         smooth_frequency(y, out=sf)
         first = self.frames == 0
         if first:  # start from the first frame itself rather than from zero
@@ -192,8 +180,7 @@ class McraEstimator:
             self.s_min = sf[0].copy()
             self.s_tmp = sf[0].copy()
             self.noise = y[0].copy()
-        _smooth_time(sf, self.alpha_s, self.s, out=s)
-        self._minima(s, s_min, s_tmp)
+        self._smooth_and_minima(sf, s, self._mins[:t])
         last_min, last_tmp = s_min[-1].copy(), s_tmp[-1].copy()
         # speech presence I = S > delta S_min, then its smoothing p (sf is free again: it holds both)
         present = np.greater(s, np.multiply(s_min, np.float32(self.delta), out=sf), out=self._flags[:t])
@@ -217,19 +204,28 @@ class McraEstimator:
         self.s, self.s_min, self.s_tmp, self.p = s[-1].copy(), last_min, last_tmp, p[-1].copy()
         self.frames += t
 
-    def _minima(self, s: np.ndarray, s_min: np.ndarray, s_tmp: np.ndarray) -> None:
-        """Running minima ``S_min`` and ``S_tmp`` of the frames of ``s`` (window restarts every L), into
-        ``s_min`` and ``s_tmp``."""
-        m, tmp = self.s_min, self.s_tmp
-        for i in range(s.shape[0]):
+    def _smooth_and_minima(self, sf: np.ndarray, s: np.ndarray, mins: np.ndarray) -> None:
+        """Time smoothing ``S`` of ``sf`` into ``s``, and its running minima into ``mins`` (``S_min`` and
+        ``S_tmp`` of each frame, ``(t, 2, ...)``; the window restarts every L frames), in one frame loop of
+        whole-frame float32 operations, the same for any batching.  (scipy's lfilter gives the same ``S``
+        but is several times slower on thousands of short columns.)
+
+        Between restarts ``S_min = min(S_min, S)`` and ``S_tmp = min(S_tmp, S)`` are one call on the pair;
+        at a restart ``S_min = min(S_tmp, S)`` and ``S_tmp = S``.
+        """
+        a = np.float32(self.alpha_s)
+        y = np.multiply(sf, 1 - a, dtype=np.float32, out=s)        # (1 - alpha_s) S_f, then S in place
+        tmp = np.empty(self.shape, np.float32)
+        prev, pair = self.s, np.stack([self.s_min, self.s_tmp])
+        for i in range(y.shape[0]):
+            prev = np.add(np.multiply(prev, a, out=tmp), y[i], out=y[i])
             n = self.frames + i                     # global index of frame i
             if n > 0 and n % self.window == 0:      # a new window: forget the one before the last
-                m = np.minimum(tmp, s[i], out=s_min[i])
-                tmp = s_tmp[i]
-                tmp[...] = s[i]
+                np.minimum(pair[1], prev, out=mins[i, 0])
+                mins[i, 1] = prev
             else:
-                m = np.minimum(m, s[i], out=s_min[i])
-                tmp = np.minimum(tmp, s[i], out=s_tmp[i])
+                np.minimum(pair, prev, out=mins[i])
+            pair = mins[i]
 
 
 class Mcra(Block):

@@ -81,16 +81,20 @@ class SnrWeighting:
         t = x2.shape[0]
         if t == 0:
             return out
-        g, gr = np.float32(self.gamma), np.float32((1 - self.gamma) / self.delta)
-        a, a1 = np.float32(self.alpha_d), np.float32(1 - self.alpha_d)
+        g, a = np.float32(self.gamma), np.float32(self.alpha_d)
+        # (1 - gamma) / delta and 1 - alpha_d, both applied to the previous |zeta X|^2 in one call
+        coef = np.array([(1 - self.gamma) / self.delta, 1 - self.alpha_d], np.float32)
+        coef = coef.reshape((2,) + (1,) * len(self.shape))
         # The same float32 operations as eqs 2-4 written out frame by frame, into buffers made once per call.
         rev, prev = self.reverb.copy(), self.prev.copy()
-        den, post, tmp = (np.empty(self.shape, np.float32) for _ in range(3))
+        den, post = (np.empty(self.shape, np.float32) for _ in range(2))
+        scaled = np.empty((2,) + self.shape, np.float32)
         keep = np.empty(self.shape, bool)
         paper = None if self.subtract else np.multiply(x2, a)       # a |X|^2: no recursion in it
         for i in range(t):
+            np.multiply(prev, coef, out=scaled)
             rev *= g                                                # eq 2: gamma rev + (1 - gamma) / delta prev
-            rev += np.multiply(prev, gr, out=tmp)
+            rev += scaled[0]
             np.add(rev, lam_s[i], out=den)
             if paper is None:
                 np.subtract(x2[i], den, out=post)
@@ -98,7 +102,7 @@ class SnrWeighting:
                 post *= a
             else:
                 post[...] = paper[i]
-            num = np.add(np.multiply(prev, a1, out=tmp), post, out=post)
+            num = np.add(scaled[1], post, out=post)                 # eq 3's numerator: (1 - a) prev + a P
             # zeta = xi / (xi + 1) with xi = num / den
             den += num
             den += EPS
