@@ -129,8 +129,8 @@ class GeometricSourceSeparation:
         if b is None:
             m, k, c64 = self.m, self.k, np.complex64
             b = self._work[n] = {
-                "prod": np.empty((n, n + 1, m, k), c64), "wv": np.empty((n, n + 1, k), c64),
-                "coef": np.empty((n, n + 1, k), c64), "terms": np.empty((n, n + 2, m, k), c64),
+                "prod": np.empty((n + 1, m, k), c64), "wv": np.empty((n, n + 1, k), c64),
+                "coef": np.empty((n, n + 1, k), c64), "terms": np.empty((n + 2, m, k), c64),
                 "v": np.empty((_CHUNK, n + 1, m, k), c64), "vc": np.empty((_CHUNK, n + 1, m, k), c64),
                 "yy": np.empty((n, k), c64), "rest": np.empty((n, k), np.float32),
                 "total": np.empty(k, np.float32), "nrm": np.empty(k, np.float32),
@@ -176,7 +176,9 @@ class GeometricSourceSeparation:
         """
         m, n = self.m, w.shape[0]
         b = self._buffers(n)
-        wv = np.sum(np.multiply(w[:, None], v[None], out=b["prod"]), axis=2, out=b["wv"])   # [W X | W A]
+        wv, prod, terms = b["wv"], b["prod"], b["terms"]
+        for s in range(n):   # one source at a time: the work arrays stay small (in the CPU cache)
+            np.sum(np.multiply(w[s], v, out=prod), axis=1, out=wv[s])  # [W X | W A]
         y[...] = wv[:, 0]                                               # eq 35, (S', K)
         yy = np.multiply(y, np.conjugate(y, out=b["yy"]), out=b["yy"])
         p = yy.real                                                     # |Y|^2, (S', K)
@@ -197,10 +199,10 @@ class GeometricSourceSeparation:
         # The geometric step contracts W A - I by (1 - 2 mu eig(A^H A)/M) and eig <= S': bounded for stability.
         np.multiply(wv[:, 1:], b["geo"], out=coef[:, 1:])
         # Update (eq 39): W <- (1 - lambda mu) W - mu (grad J1 + grad J2).
-        terms = b["terms"]
-        np.multiply(w, b["shrink"], out=terms[:, 0])
-        np.multiply(coef[:, :, None, :], vc[None], out=terms[:, 1:])
-        np.subtract.reduce(terms, axis=1, out=w)
+        for s in range(n):
+            np.multiply(w[s], b["shrink"], out=terms[0])
+            np.multiply(coef[s, :, None, :], vc, out=terms[1:])
+            np.subtract.reduce(terms, axis=0, out=w[s])
 
     # ------------------------------------------------------------------- frames
     def _follow_power(self, nx: np.ndarray) -> None:
