@@ -1,6 +1,6 @@
 """Accuracy of a graph on the paper's scenes, beside the reference systems' scores.
 
-Run: ``python benchmarks/bench_accuracy.py [--set block.param=value ...] [--scenes static moving_b]``.
+Run: ``python benchmarks/bench_accuracy.py [--set block.param=value ...] [--scenes static moving_b] [--seed 1]``.
 
 Each scene of ``tests/scenes/`` is simulated once (cached), the graph runs on its mixture, and
 ``flowears eval`` scores it.  The reference columns are the scores of ManyEars C (its cube tuning)
@@ -47,6 +47,8 @@ def main() -> None:
     parser.add_argument("--scenes", nargs="*", default=list(SCENES))
     parser.add_argument("--set", action="append", default=[], dest="sets", metavar="BLOCK.PARAM=VALUE")
     parser.add_argument("-a", "--arg", action="append", default=[], metavar="NAME=VALUE")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="simulate the scenes with this seed (default: each scene's own, as the tests)")
     parser.add_argument("--no-audio", action="store_true", help="skip the separation metrics (faster)")
     parser.add_argument("--json", help="write all metrics to this file")
     ns = parser.parse_args()
@@ -57,10 +59,11 @@ def main() -> None:
         for name in ns.scenes:
             t0 = time.perf_counter()
             m = run_scene(ns.graph, ROOT / "tests" / "scenes" / f"{name}.yaml", args=args, sets=sets,
-                          workdir=Path(tmp), audio=not ns.no_audio)
+                          workdir=Path(tmp), seed=ns.seed, audio=not ns.no_audio)
             results[name] = m
             s = m["summary"]
-            print(f"\n{name} ({time.perf_counter() - t0:.0f} s)")
+            seed = f", seed {ns.seed}" if ns.seed is not None else ""
+            print(f"\n{name}{seed} ({time.perf_counter() - t0:.0f} s)")
             for key in COLUMNS:
                 if key in s:
                     ref = REFERENCE.get(name, {}).get(key)

@@ -17,9 +17,17 @@ blocks:
   src:      {type: io.AudioInput, input: "${input}", array: "${array}", hop: "${hop}"}
   stft:     {type: dsp.Stft, frame: "${frame}"}
   noise:    {type: noise.Mcra}
-  weight:   {type: noise.SnrWeight}
+  # alpha_d 0.15 (the paper's 0.1, which it says to adjust to the room): the a-priori SNR follows the current
+  # frame a little faster, so the first frames of each word, where the direct sound is above the reverberation,
+  # weigh more than the tail. Hard scene (RT60 1 s, 0 dB) detection 0.78 -> 0.85; docs/manyears.md.
+  weight:   {type: noise.SnrWeight, alpha_d: 0.15}
   loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}"}
-  track:    {type: track.Kalman}     # or track.ParticleFilter (docs/blocks/tracking.md compares them)
+  # delete_time 0.35 s (block default 0.5): a track without established evidence goes after 0.35 s without it;
+  # talkers' tracks still outlive sentence pauses (the allowance grows to delete_time_max with evidence), while
+  # the short tracks on reflections and reverberation tails, more confident with alpha_d 0.15, go sooner.
+  # slots 12 (default 8): tentative tracks hold a slot for up to probation_time; at start-up (the noise estimate
+  # still converging) or in a burst of reflections, 8 slots can all be taken when a talker starts.
+  track:    {type: track.Kalman, delete_time: 0.35, slots: 12}   # or track.ParticleFilter (docs/blocks/tracking.md)
   sep:      {type: sep.Gss}
   post:     {type: sep.PostFilter}
   sep_wave: {type: dsp.SourceIstft}

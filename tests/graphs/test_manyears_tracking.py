@@ -22,14 +22,19 @@ NO_FALSE_TRACK = {"longest_false_track_s_max": 1.0}
 
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
-    """``scene(name)``: the metrics of the graph on ``tests/scenes/<name>.yaml`` (each run once)."""
+    """``scene(name, seed=None)``: the metrics of the graph on ``tests/scenes/<name>.yaml`` (each run once).
+
+    ``seed`` simulates the scene with another seed than its own (the same room, talkers and noise; other
+    noise samples and speech synthesis), so that a floor is not met by the luck of one simulation."""
     done: dict[str, dict] = {}
     work = tmp_path_factory.mktemp("tracking")
 
-    def metrics(name: str) -> dict:
-        if name not in done:
-            done[name] = run_scene(GRAPH, ROOT / "tests" / "scenes" / f"{name}.yaml", workdir=work, audio=False)
-        return done[name]
+    def metrics(name: str, seed: int | None = None) -> dict:
+        key = f"{name}-s{seed}" if seed is not None else name
+        if key not in done:
+            done[key] = run_scene(GRAPH, ROOT / "tests" / "scenes" / f"{name}.yaml", workdir=work / key,
+                                  seed=seed, audio=False)
+        return done[key]
     return metrics
 
 
@@ -63,7 +68,8 @@ def test_hard_scene_reverberant_and_noisy(scene):
             worst_onset_latency_s_max=1.0, loc_error_median_deg_max=3.0, **NO_FALSE_TRACK)
 
 
-@pytest.mark.xfail(strict=False, reason="issue 4's floor for the hard scene is 0.8; measured 0.78 with the graph's "
-                                        "defaults (0.85 on the scene simulated with seed 1): docs/blocks/tracking.md")
-def test_hard_scene_floor(scene):
-    require(scene("hard"), detection_rate_min=0.8)
+@pytest.mark.parametrize("seed", [None, 1])
+def test_hard_scene_floor(scene, seed):
+    # issue 4's floor; 0.85 on the scene's own seed and 0.90 on seed 1 with the graph's alpha_d 0.15 and
+    # delete_time 0.35 (docs/manyears.md), 0.78 and 0.85 with the paper's alpha_d 0.1 and delete_time 0.5
+    require(scene("hard", seed), detection_rate_min=0.8, **NO_FALSE_TRACK)
