@@ -67,7 +67,7 @@ class HalfExp1:
         pos *= self.inv_du
         np.minimum(pos, np.float32(self.last), out=pos)
         i = pos.astype(np.intp)
-        pos -= i
+        pos -= np.trunc(pos)   # = pos - i, exactly, without a float64 round trip
         return self.f[i] + pos * self.df[i]
 
 
