@@ -153,7 +153,7 @@ class ParticleBank:
         k = int(self.rng.binomial(total, self.p_switch))
         if k:
             which = self.rng.integers(0, total, k)
-            new = np.searchsorted(self.cum_ratios, self.rng.random(k), side="right")
+            new = self.cum_ratios.searchsorted(self.rng.random(k), side="right")
             self.X[6:9].reshape(3, total)[:, which] = self.motion[:, new]
         pos, vel = self.X[0:3], self.X[3:6]
         vel *= self.X[6]
@@ -239,7 +239,7 @@ class ParticleBank:
     def spawn(self, direction: np.ndarray) -> None:
         """A new filter around ``direction``; velocities from each state's stationary law (std beta)."""
         F = self.F
-        state = np.searchsorted(self.cum_ratios, self.rng.random(F), side="right")
+        state = self.cum_ratios.searchsorted(self.rng.random(F), side="right")
         x = np.empty((9, 1, F))
         x[0:3, 0] = direction[:, None] + self.spawn_spread * self.rng.standard_normal((3, F))
         x[3:6, 0] = self.beta[state] * self.rng.standard_normal((3, F))
@@ -251,6 +251,9 @@ class ParticleBank:
         self._p = None
 
     def remove(self, keep: np.ndarray) -> None:
+        # Known defect, kept so that results do not change: with two or more filters left, the fancy
+        # index leaves X non-contiguous, and predict()'s state switches then go to a temporary copy
+        # until the next spawn() (docs/blocks/tracking.md, Limits).
         self.X = self.X[:, keep]
         self.w = self.w[keep]
         self._est = self._est[keep]
