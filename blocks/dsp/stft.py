@@ -111,14 +111,15 @@ class Istft(Block):
         k = n // h
         # Overlap-add in hop segments: out[s] = sum over i of frame (s - i)'s segment i, summed oldest first
         # (i = k-1 down to 0) onto zeros and the carried partial sums, as it would be one frame at a time:
-        # bit-identical for any T.
-        out = np.zeros((t + k - 1, c, h), np.float32)
-        out[: k - 1] = self._acc.reshape(c, k - 1, h).transpose(1, 0, 2)
+        # bit-identical for any T.  Channel-major, so that each channel's samples are contiguous (as the
+        # sinks write them).
+        out = np.zeros((c, t + k - 1, h), np.float32)
+        out[:, : k - 1] = self._acc.reshape(c, k - 1, h)
         live = self._live_rows(spectra)
         if live is None:
             parts = self._frames(spectra).reshape(t, c, k, h)
             for i in reversed(range(k)):
-                out[i: i + t] += parts[:, :, i]
+                out[:, i: i + t] += parts[:, :, i].transpose(1, 0, 2)
         else:
             # Only the rows with a spectrum: an empty slot's frame is +0.0 throughout, and adding +0.0 to a
             # sum that starts from +0.0 changes no bit, so leaving it out gives the same samples.
@@ -128,9 +129,9 @@ class Istft(Block):
             parts *= self._syn
             parts = parts.reshape(-1, k, h)
             for i in reversed(range(k)):
-                out[frame + i, slot] += parts[:, i]
-        self._acc = out[t:].transpose(1, 0, 2).reshape(c, n - h)
-        return out[:t]
+                out[slot, frame + i] += parts[:, i]
+        self._acc = out[:, t:].reshape(c, n - h).copy()
+        return out[:, :t].transpose(1, 0, 2)                 # (T, C, H) view of channel-major samples
 
     def _live_rows(self, spectra: np.ndarray) -> np.ndarray | None:
         """Flat indices (frame * C + slot) of the rows that are not all +0, or None to transform them all."""

@@ -60,7 +60,7 @@ class SnrWeighting:
         self.reverb = np.zeros(self.shape, dtype=np.float32)
         self.prev = np.zeros(self.shape, dtype=np.float32)      # |zeta X|^2 of the previous frame
 
-    def process(self, power: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    def process(self, power: np.ndarray, noise: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Weights of each frame.
 
         Parameters
@@ -69,6 +69,8 @@ class SnrWeighting:
             ``(T,) + shape`` ``|X|^2``.
         noise : numpy.ndarray
             ``(T,) + shape`` stationary noise ``lambda_s``, same units.
+        out : numpy.ndarray, optional
+            ``(T,) + shape`` float32 array for the weights (any memory layout); default a new one.
 
         Returns
         -------
@@ -77,7 +79,7 @@ class SnrWeighting:
         """
         x2 = np.asarray(power, dtype=np.float32)
         lam_s = np.asarray(noise, dtype=np.float32)
-        out = np.empty_like(x2)
+        out = np.empty_like(x2) if out is None else out
         t = x2.shape[0]
         if t == 0:
             return out
@@ -142,7 +144,11 @@ class SnrWeight(Block):
         if self._power.shape[0] < t:
             self._power = np.empty((t,) + self._w.shape, np.float32)
         # the weighting keeps no reference to the power it is given: one buffer serves every call
-        return {"weights": self._w.process(power_spectra(spectra, out=self._power[:t]), noise)}
+        power = power_spectra(spectra, out=self._power[:t])
+        # the weights in the memory layout of the spectra (Stft's: a (T, M, K) view of (M, T, K)), as they
+        # always came out, which is what the localizer reading both is fastest with
+        out = np.empty_like(spectra, dtype=np.float32)
+        return {"weights": self._w.process(power, noise, out=out)}
 
 
 __all__ = ["SnrWeight", "SnrWeighting"]
