@@ -213,13 +213,15 @@ def format_lines(kind: str, data: np.ndarray, frame0: int, t0: float, dt: float)
     Returns
     -------
     str or None
-        The lines, each ending in a newline; None when a value is not finite or too large (``>= 1e9``) for
-        the fast formatting (the caller then encodes those frames one by one).
+        The lines, each ending in a newline (empty for no frames); None when a value is not finite or too
+        large (``>= 1e9``) for the fast formatting (the caller then encodes those frames one by one).
     """
     field, row_fmt = _ROWS[kind]
-    if data.size and not (np.isfinite(data).all() and np.abs(data).max() < 1e9):
-        return None
     t = data.shape[0]
+    if t == 0:
+        return ""
+    if not (np.isfinite(data).all() and np.abs(data).max() < 1e9):
+        return None
     if kind == "tracks":
         keep = data[..., 0] >= 0
         rows = data[keep]                                   # (R, 5), frame by frame in slot order

@@ -55,7 +55,7 @@ def test_values_the_fast_path_cannot_write_fall_back_to_json():
     assert format_lines("potentials", data, 0, T0, DT) is None
     data[1, 2, 3] = 2e9
     assert format_lines("potentials", data, 0, T0, DT) is None
-    assert format_lines("potentials", np.zeros((0, 4, 5)), 0, T0, DT) == "\n"
+    assert format_lines("potentials", np.zeros((0, 4, 5)), 0, T0, DT) == ""
 
 
 def _ctx(block_id, meta, sizes, out, clock, kinds=None):
@@ -74,6 +74,7 @@ def test_jsonl_sink_same_file_for_any_batch_with_nan_frames(tmp_path):
         sink.start(_ctx("p", meta, {}, tmp_path, Clock(), {"data": "potentials"}))
         for i in range(0, 40, batch):
             sink.process(data=data[i:i + batch])
+            sink.process(data=data[:0])               # an empty batch writes nothing
         sink.stop()
         text = (tmp_path / f"p{batch}.jsonl").read_text()
         assert text == reference_lines("potentials", data, 0, t0)
