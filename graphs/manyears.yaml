@@ -19,7 +19,7 @@ blocks:
   noise:    {type: noise.Mcra}
   # alpha_d 0.15 (the paper's 0.1, which it says to adjust to the room): the a-priori SNR follows the current
   # frame a little faster, so the first frames of each word, where the direct sound is above the reverberation,
-  # weigh more than the tail. Hard scene (RT60 1 s, 0 dB) detection 0.78 -> 0.85; docs/manyears.md.
+  # weigh more than the tail. Hard scene (RT60 1 s, 0 dB) detection 0.78 -> 0.86; docs/manyears.md.
   weight:   {type: noise.SnrWeight, alpha_d: 0.15}
   loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}"}
   # delete_time 0.35 s (block default 0.5): a track without established evidence goes after 0.35 s without it;
