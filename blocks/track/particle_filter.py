@@ -154,7 +154,9 @@ class ParticleBank:
         if k:
             which = self.rng.integers(0, total, k)
             new = self.cum_ratios.searchsorted(self.rng.random(k), side="right")
-            self.X[6:9].reshape(3, total)[:, which] = self.motion[:, new]
+            states = self.X[6:9].reshape(3, total)
+            assert np.shares_memory(states, self.X), "particle states must be contiguous"
+            states[:, which] = self.motion[:, new]
         pos, vel = self.X[0:3], self.X[3:6]
         vel *= self.X[6]
         step = np.multiply(self.X[7], self._normals(3 * total).reshape(3, n, F))
@@ -251,10 +253,9 @@ class ParticleBank:
         self._p = None
 
     def remove(self, keep: np.ndarray) -> None:
-        # Known defect, kept so that results do not change: with two or more filters left, the fancy
-        # index leaves X non-contiguous, and predict()'s state switches then go to a temporary copy
-        # until the next spawn() (docs/blocks/tracking.md, Limits).
-        self.X = self.X[:, keep]
+        # Contiguous, so that predict()'s flat view of the motion states writes into X itself (the
+        # fancy index alone can give a transposed layout, where that view would be a lost copy).
+        self.X = np.ascontiguousarray(self.X[:, keep])
         self.w = self.w[keep]
         self._est = self._est[keep]
         self._p = None

@@ -54,6 +54,21 @@ def test_state_shares_follow_the_ratios():
     np.testing.assert_allclose(shares, [0.1, 0.4, 0.5], atol=0.02)
 
 
+def test_states_keep_switching_after_a_track_is_removed():
+    # A removal used to leave the particle array transposed in memory, and the state switches of every
+    # later prediction went to a copy: each particle kept its motion state until the next spawn.
+    b = ParticleBank(2000, DT, ratios=(0.1, 0.4, 0.5), rng=np.random.default_rng(3))
+    for azimuth in (0.0, 90.0, -90.0):
+        b.spawn(direction(azimuth))
+    b.remove(np.array([True, False, True]))
+    before = b.state.copy()
+    for _ in range(60):  # about 0.6 s: most particles switch at least once at the default rate
+        b.predict()
+    assert (b.state != before).mean() > 0.2
+    shares = np.bincount(b.state.ravel(), minlength=3) / b.state.size
+    np.testing.assert_allclose(shares, [0.1, 0.4, 0.5], atol=0.05)
+
+
 def test_velocity_spread_is_beta():
     # a constant-velocity-only filter: the velocity is stationary with standard deviation beta per axis
     b = ParticleBank(4000, DT, ratios=(0, 1, 0), rng=np.random.default_rng(2))
