@@ -110,7 +110,7 @@ class SnrWeighting:
             den += EPS
             zeta = np.divide(num, den, out=out[i])
             # no subnormal numbers in the recursion (they are very slow): zeta < TINY becomes 0, as
-            # zeta * (zeta >= TINY), exact since zeta >= 0 (or NaN, kept either way)
+            # zeta * (zeta >= TINY), the same bits since zeta >= 0 for powers and noise >= 0 (NaN stays NaN)
             np.multiply(zeta, np.greater_equal(zeta, TINY, out=keep), out=zeta)
             np.multiply(zeta, zeta, out=prev)
             prev *= x2[i]
