@@ -56,7 +56,8 @@ class Stft(Block):
         signal = np.empty((m, keep + t * h), np.float32)
         signal[:, :keep] = self._buf
         signal[:, keep:].reshape(m, t, h)[...] = samples.transpose(1, 0, 2)
-        frames = np.lib.stride_tricks.sliding_window_view(signal, n, axis=1)[:, ::h][:, :t]   # (M, T, N) view
+        s0, s1 = signal.strides
+        frames = np.lib.stride_tricks.as_strided(signal, (m, t, n), (s0, h * s1, s1), writeable=False)  # (M, T, N)
         # The window product rounded to float32 (as X = rfft(w x) of float32 frames), stored as float64: the
         # double-precision FFT of exactly those values, cast to complex64, is what numpy.fft.rfft gives for
         # float32 input (it computes in double), about twice as fast.  A few frames at a time, so that the

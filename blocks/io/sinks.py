@@ -130,18 +130,18 @@ class SourceWavs(Block):
             return {}
         lo = start - pos                                        # batch samples [lo, lo + length) are kept
         first, last = lo // h, (lo + length - 1) // h           # frames with kept samples
-        ids = tracks[first:last + 1, :, 0].astype(np.int64)     # (F, S)
         runs = []
-        for slot in range(s):
-            col = ids[:, slot]
-            cuts = [0, *(np.flatnonzero(col[1:] != col[:-1]) + 1).tolist(), col.shape[0]]
-            for a, b in zip(cuts[:-1], cuts[1:]):
-                sid = int(col[a])
-                if sid >= 0:
-                    # frames first+a .. first+b-1, clipped to the kept samples
+        for slot, col in enumerate(tracks[first:last + 1, :, 0].astype(np.int64).T.tolist()):
+            a = 0
+            for b in range(1, len(col) + 1):
+                if b < len(col) and col[b] == col[a]:
+                    continue
+                if col[a] >= 0:
+                    # frames first+a .. first+b-1 hold id col[a] in this slot; clipped to the kept samples
                     i0 = max((first + a) * h, lo) - lo
                     i1 = min((first + b) * h, lo + length) - lo
-                    runs.append((start + i0, slot, sid, i0, i1))
+                    runs.append((start + i0, slot, col[a], i0, i1))
+                a = b
         runs.sort()          # time order within each file (an id could change slots)
         for at, slot, sid, i0, i1 in runs:
             f = self._file(sid, at)
@@ -176,6 +176,7 @@ def format_frame(kind: str, frame: np.ndarray) -> dict:
     return {"data": data}
 
 
+FAST_LINES = 4   # batches of fewer frames (live runs) are quicker through json.dumps: the same text
 _ROWS = {
     "tracks": ("sources", '{"id": %d, "x": %s, "y": %s, "z": %s, "azimuth": %s, "elevation": %s, "activity": %s}'),
     "potentials": ("potentials", '{"x": %s, "y": %s, "z": %s, "azimuth": %s, "elevation": %s, "energy": %s, '
@@ -279,7 +280,7 @@ class JsonlSink(Block):
     def process(self, data: np.ndarray) -> dict:
         t = data.shape[0]
         text = None
-        if self._kind in _ROWS and data.ndim == 3 and data.shape[-1] == 5:
+        if self._kind in _ROWS and data.ndim == 3 and data.shape[-1] == 5 and t >= FAST_LINES:
             text = format_lines(self._kind, data, self._frame, self._t0, self._dt)
         if text is None:
             lines = []

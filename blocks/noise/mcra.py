@@ -25,6 +25,7 @@ from flowears.ports import In, Out, Power, Spectra
 
 SMOOTHING = (0.25, 0.5, 0.25)  # Cohen's w = 1 Hanning window over frequency
 CHUNK = 16                     # frames per step of McraEstimator.process: its work arrays stay in cache
+FLOOR = 1e-12                  # speech-presence probabilities below this become 0 (no subnormal numbers)
 
 
 def smooth_frequency(power: np.ndarray, b: tuple[float, float, float] = SMOOTHING,
@@ -62,8 +63,16 @@ def power_spectra(spectra: np.ndarray, out: np.ndarray | None = None) -> np.ndar
     return power
 
 
+def _presence_block(alpha: float, floor: float) -> int:
+    """Frames per block of :func:`_smooth_presence`'s floor: as many as stay exact and free of subnormals."""
+    a, f = np.float32(alpha), np.float32(floor)
+    if not a * f < np.spacing(np.float32(1) - a) / 2:
+        return 1
+    return 32 if a == 0 else int(max(1, min(32, 25 / np.log10(1 / float(a)))))
+
+
 def _smooth_presence(present: np.ndarray, alpha: float, state: np.ndarray, floor: float,
-                     out: np.ndarray) -> np.ndarray:
+                     out: np.ndarray, block: int | None = None) -> np.ndarray:
     """``y_t = alpha y_(t-1) + (1 - alpha) x_t`` of a 0/1 indicator along axis 0 from ``y_(-1) = state``, in
     float32, with values below ``floor`` set to 0 after every frame.
 
@@ -74,16 +83,14 @@ def _smooth_presence(present: np.ndarray, alpha: float, state: np.ndarray, floor
     ``alpha u + (1 - alpha)`` rounds to ``1 - alpha`` as ``0 + (1 - alpha)`` does, because ``alpha floor`` is
     below half a float32 step of ``1 - alpha``.  Blocks are short enough that ``alpha^k floor`` stays a
     normal number.  When ``alpha`` is too close to 1 for that, the floor goes after every frame.
+    ``block`` is :func:`_presence_block` of ``alpha`` and ``floor`` (computed when not given).
     """
     a = np.float32(alpha)
     f = np.float32(floor)
     b = np.float32(1) - a
     y = np.multiply(present, b, dtype=np.float32, out=out)
     t = y.shape[0]
-    if a * f < np.spacing(b) / 2:
-        block = 32 if a == 0 else int(max(1, min(32, 25 / np.log10(1 / float(a)))))
-    else:
-        block = 1
+    block = _presence_block(alpha, floor) if block is None else block
     tmp = np.empty(y.shape[1:], np.float32)
     keep = np.empty((min(block, t),) + y.shape[1:], bool)
     prev = state
@@ -127,6 +134,7 @@ class McraEstimator:
         self.shape = tuple(shape)
         self.alpha_s, self.alpha_p, self.alpha_d = float(alpha_s), float(alpha_p), float(alpha_d)
         self.window, self.delta = int(window), float(delta)
+        self._block = _presence_block(self.alpha_p, FLOOR)
         self.reset()
 
     def reset(self) -> None:
@@ -137,6 +145,7 @@ class McraEstimator:
         self._work: np.ndarray | None = None     # (2, CHUNK) + shape float32 work arrays, made once
         self._mins: np.ndarray | None = None     # (CHUNK, 2) + shape: S_min and S_tmp of each frame
         self._flags: np.ndarray | None = None
+        self._pair: np.ndarray | None = None     # (2,) + shape: S_min, S_tmp (the attributes are its rows)
 
     def process(self, power: np.ndarray) -> np.ndarray:
         """Noise estimates after each frame.
@@ -171,8 +180,9 @@ class McraEstimator:
             self._work = np.empty((2, CHUNK) + self.shape, np.float32)
             self._mins = np.empty((CHUNK, 2) + self.shape, np.float32)
             self._flags = np.empty((CHUNK,) + self.shape, bool)
+            self._tmp = np.empty(self.shape, np.float32)
         sf, s = self._work[:, :t]
-        s_min, s_tmp = self._mins[:t, 0], self._mins[:t, 1]
+        s_min = self._mins[:t, 0]
         smooth_frequency(y, out=sf)
         first = self.frames == 0
         if first:  # start from the first frame itself rather than from zero
@@ -181,10 +191,10 @@ class McraEstimator:
             self.s_tmp = sf[0].copy()
             self.noise = y[0].copy()
         self._smooth_and_minima(sf, s, self._mins[:t])
-        last_min, last_tmp = s_min[-1].copy(), s_tmp[-1].copy()
+        last = self._mins[t - 1].copy()                 # S_min and S_tmp after the last frame, as a pair
         # speech presence I = S > delta S_min, then its smoothing p (sf is free again: it holds both)
         present = np.greater(s, np.multiply(s_min, np.float32(self.delta), out=sf), out=self._flags[:t])
-        p = _smooth_presence(present, self.alpha_p, self.p, 1e-12, out=sf)
+        p = _smooth_presence(present, self.alpha_p, self.p, FLOOR, out=sf, block=self._block)
         # noise update rate: alpha_d, but never slower than the running mean of the frames seen so far, so
         # that the estimate starts as an average of the first frames rather than one frame's periodogram
         n = self.frames + np.arange(t, dtype=np.float64)
@@ -194,14 +204,15 @@ class McraEstimator:
         np.subtract(np.float32(1), rate, out=out)
         out *= y
         lam = self.noise
-        tmp = np.empty(self.shape, np.float32)
+        tmp = self._tmp
         for i in range(t):
             if first and i == 0:
                 out[0] = lam
             else:
                 lam = np.add(np.multiply(rate[i], lam, out=tmp), out[i], out=out[i])
         self.noise = lam.copy()   # copies: the caller owns the returned frames
-        self.s, self.s_min, self.s_tmp, self.p = s[-1].copy(), last_min, last_tmp, p[-1].copy()
+        self.s, self.s_min, self.s_tmp, self.p = s[-1].copy(), last[0], last[1], p[-1].copy()
+        self._pair = last
         self.frames += t
 
     def _smooth_and_minima(self, sf: np.ndarray, s: np.ndarray, mins: np.ndarray) -> None:
@@ -215,8 +226,11 @@ class McraEstimator:
         """
         a = np.float32(self.alpha_s)
         y = np.multiply(sf, 1 - a, dtype=np.float32, out=s)        # (1 - alpha_s) S_f, then S in place
-        tmp = np.empty(self.shape, np.float32)
-        prev, pair = self.s, np.stack([self.s_min, self.s_tmp])
+        tmp = self._tmp
+        pair = self._pair
+        if pair is None or self.s_min.base is not pair or self.s_tmp.base is not pair:
+            pair = np.stack([self.s_min, self.s_tmp])         # the state was set from outside the pair
+        prev = self.s
         for i in range(y.shape[0]):
             prev = np.add(np.multiply(prev, a, out=tmp), y[i], out=y[i])
             n = self.frames + i                     # global index of frame i
