@@ -30,7 +30,7 @@ from flowears.block import BlockError, Clock, RunContext, Source
 from flowears.check import CheckedGraph
 from flowears.diagnostics import did_you_mean
 from flowears.progress import LiveMonitor, Progress
-from flowears.stages import BatchHeader, StagePlan, StageProcess, fork_available, plan_stages, send
+from flowears.stages import BatchHeader, CorePinning, StagePlan, StageProcess, fork_available, plan_stages, send
 
 LIVE_CATCH_UP = 16  # hops a live source may hand over at once when processing fell behind
 
@@ -249,10 +249,12 @@ class Scheduler:
         try:
             if plan is not None:
                 # Fork the later stages before anything starts here: each process opens only its own files.
+                pinning = CorePinning(len(plan.blocks))
                 inbox, first = multiprocessing.Pipe(duplex=False)
                 for index in range(1, len(plan.blocks)):
                     stage = StageProcess(index, plan, inbox, self._stage_step, partial(self._start_block,
-                                         report=progress), lambda b: self.g.blocks[b].stop(), self._taps, self.clock)
+                                         report=progress), lambda b: self.g.blocks[b].stop(), self._taps, self.clock,
+                                         cpu=pinning.core(index))
                     stage.launch()
                     stages.append(stage)
                     inbox = stage.next_inbox
@@ -262,7 +264,8 @@ class Scheduler:
             t_start = time.perf_counter()
             result.setup_seconds = t_start - t_setup
             if plan is not None:
-                self._loop_staged(batch, profile, tapped, progress, t_start, plan, first, stages)
+                with pinning:
+                    self._loop_staged(batch, profile, tapped, progress, t_start, plan, first, stages)
             else:
                 self._loop_sequential(batch, profile, tapped, progress, monitor, t_start)
             result.interrupted = self._interrupt

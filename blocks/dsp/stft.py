@@ -20,6 +20,8 @@ class Stft(Block):
     start), so one spectrum leaves for every hop that arrives: ``X = rfft(w x)``.
     """
 
+    cost = 1.0  # relative CPU per frame (flowears.stages): the unit: window and FFT of every channel
+
     samples = In(Samples("M", "H"))
     spectra = Out(Spectra("M", "K"))
     frame = Param(int, default=1024, ge=8, le=1 << 16, unit="samples", bind="N",
@@ -160,6 +162,8 @@ class SourceIstft(Istft):
     The same synthesis as :class:`Istft`, for the ``source_spectra`` kind; the rows stay in the
     slot order of the tracks, so ``io.SourceWavs`` can file each under its track id.
     """
+
+    cost = 0.45  # relative CPU per frame (flowears.stages): inverse FFTs of the occupied slots only
 
     spectra = In(SourceSpectra("C", "K"), doc="per-source spectra, in the tracks' slot order")
     samples = Out(SourceAudio("C", "H"))

@@ -87,6 +87,8 @@ class SourceWavs(Block):
     not tracked, so every file lines up with the input timeline.
     """
 
+    cost = 0.3  # relative CPU per frame, for flowears.stages
+
     audio = In(SourceAudio("S", "H"))
     tracks = In(Tracks("S"))
     dir = Param(str, doc="output folder (relative paths go to the run's output folder)")
@@ -260,6 +262,8 @@ class JsonlSink(Block):
     ``"data"``.  ``t`` is the centre of the analysis frame on the input timeline.
     Lines are whole and flushed every batch, so an interrupted run leaves a valid file.
     """
+
+    cost = 0.4  # relative CPU per frame, for flowears.stages
 
     data = In(AnyType())
     path = Param(str, doc="output .jsonl file (relative paths go to the run's output folder)")

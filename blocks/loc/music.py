@@ -129,6 +129,8 @@ class MusicState:
 class Music(Block):
     """Potential sources by broadband SEVD-MUSIC over an icosphere grid; a drop-in for ``loc.SrpPhat``."""
 
+    cost = 20.0  # relative CPU per frame (flowears.stages): an eigendecomposition per frequency bin
+
     spectra = In(Spectra("M", "K"), doc="STFT frames")
     weights = In(Weights("M", "K"), optional=True, doc="SNR weights zeta (noise.SnrWeight); none: all 1")
     potentials = Out(Potentials("Q"), doc="x, y, z (unit vector), energy, probability")

@@ -245,6 +245,8 @@ class McraEstimator:
 class Mcra(Block):
     """Stationary noise of each microphone by MCRA (Cohen & Berdugo 2002): paper section 2.1."""
 
+    cost = 1.0  # relative CPU per frame, for flowears.stages
+
     spectra = In(Spectra("M", "K"), doc="STFT frames")
     noise = Out(Power("M", "K"), doc="stationary noise power per bin, |X|^2 units")
     alpha_s = Param(float, default=0.95, gt=0, lt=1, doc="time smoothing of the power for minimum tracking")

@@ -121,6 +121,8 @@ class SnrWeighting:
 class SnrWeight(Block):
     """A-priori SNR weighting zeta of every bin (paper eqs 1 to 4), with a reverberation estimate."""
 
+    cost = 0.9  # relative CPU per frame, for flowears.stages
+
     noise = In(Power("M", "K"), doc="stationary noise lambda_s (from noise.Mcra)")
     spectra = In(Spectra("M", "K"), doc="STFT frames")
     weights = Out(Weights("M", "K"), doc="zeta in [0, 1] per microphone and bin")

@@ -37,6 +37,8 @@ class DelayAndSum(Block):
     is a baseline and a cheap fallback rather than a separator.
     """
 
+    cost = 1.5  # relative CPU per frame, for flowears.stages
+
     spectra = In(Spectra("M", "K"), doc="microphone spectra (from dsp.Stft)")
     tracks = In(Tracks("S"), doc="tracked sources: the directions to steer to")
     separated = Out(SourceSpectra("S", "K"), doc="beamformed source spectra, slot order of the tracks")

@@ -292,6 +292,8 @@ class Gss(Block):
     the tracks.
     """
 
+    cost = 3.7  # relative CPU per frame (flowears.stages): two sources; grows with the square of their number
+
     spectra = In(Spectra("M", "K"), doc="microphone spectra (from dsp.Stft)")
     tracks = In(Tracks("S"), doc="tracked sources: the directions to separate")
     separated = Out(SourceSpectra("S", "K"), doc="separated source spectra, slot order of the tracks")

@@ -344,6 +344,8 @@ class PostFilter(Block):
     (MCRA) plus ``eta`` times the smoothed power of every other separated source.
     """
 
+    cost = 3.0  # relative CPU per frame, for flowears.stages
+
     separated = In(SourceSpectra("S", "K"), doc="separated spectra (from sep.Gss or sep.DelayAndSum)")
     tracks = In(Tracks("S"), doc="the tracks the spectra were separated with (slot ids)")
     noise = In(Power("M", "K"), optional=True,

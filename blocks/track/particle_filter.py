@@ -297,6 +297,11 @@ class ParticleFilter(TrackerBlock):
     likelihood_tail = Param(float, default=0.0, ge=0, le=1,
                             doc="weight of eq 31's broad term 0.02 exp(-0.4 d) (paper 0.02; see docs)")
 
+    @property
+    def cost(self) -> float:
+        """Relative CPU per frame (flowears.stages): about 5 for 500 particles, the bookkeeping 1 of it."""
+        return 1.0 + 4.0 * self.particles / 500
+
     def make_bank(self, dt: float, rng: np.random.Generator) -> ParticleBank:
         motion = [self._pair("stationary"), self._pair("constant_velocity"), self._pair("excitation")]
         ratios = self._floats("state_ratios", 3)
