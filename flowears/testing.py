@@ -17,7 +17,7 @@ from flowears.block import Block, Clock, RunContext, Source, StreamMeta
 
 def run_block(block: Block, inputs: dict[str, np.ndarray] | None = None, meta: StreamMeta | None = None,
               batch: int | None = None, seed: int = 0, output_dir: str | Path = ".",
-              frames: int | None = None) -> dict[str, np.ndarray]:
+              frames: int | None = None, block_id: str | None = None) -> dict[str, np.ndarray]:
     """Run one block on arrays, without a graph.
 
     Parameters
@@ -32,6 +32,9 @@ def run_block(block: Block, inputs: dict[str, np.ndarray] | None = None, meta: S
         Frames per ``process`` call (default: all at once).
     frames : int, optional
         For sources: how many frames to read at most (default: until the end).
+    block_id : str, optional
+        The id the block runs under; with ``seed`` it seeds ``ctx.rng()``.  Default: the class name,
+        so a random block gives the same output whether or not the block library was loaded.
 
     Returns
     -------
@@ -44,7 +47,7 @@ def run_block(block: Block, inputs: dict[str, np.ndarray] | None = None, meta: S
     meta = meta or StreamMeta()
     out_meta = block.derive(meta)
     sizes = resolve_sizes(block, inputs, out_meta)
-    ctx = RunContext(block.type_name, {k: meta for k in inputs}, {k: out_meta for k in block.outputs},
+    ctx = RunContext(block_id or type(block).__name__, {k: meta for k in inputs}, {k: out_meta for k in block.outputs},
                      sizes, seed, Path(output_dir), Clock())
     block.ctx = ctx
     block.start(ctx)
