@@ -26,8 +26,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def cpu_seconds() -> float:
+    """CPU of this process and of its finished children (the forked pipeline stages)."""
     t = os.times()
-    return t.user + t.system
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def measure(graph: Path, mixture: Path, sets: dict, workdir: Path, repeats: int, processes: int | None):
