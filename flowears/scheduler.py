@@ -217,6 +217,8 @@ class Scheduler:
             return None
         if any(hasattr(self.g.blocks[b], "status") for b in self.workers):
             return None  # a sound-card sink (a file played to a device) stays with the run's report
+        if threading.active_count() > 1:
+            return None  # forking a process that runs other threads can leave the child on a held lock
         costs = {b: float(getattr(self.g.blocks[b], "cost", 1.0)) for b in self.workers}
         plan = plan_stages(self.workers, self._wiring, costs, self.processes, self._taps)
         return plan if len(plan.blocks) > 1 else None
