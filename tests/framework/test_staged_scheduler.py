@@ -167,3 +167,20 @@ def test_partition_balances_the_largest_stage():
     starts = partition(costs, 2)
     worst = max(sum(costs[:starts[1]]), sum(costs[starts[1]:]))
     assert worst == min(max(sum(costs[:c]), sum(costs[c:])) for c in range(1, len(costs)))
+
+
+def test_a_program_with_other_threads_runs_in_one_process(tmp_path):
+    import threading
+
+    _ramp_wav(tmp_path / "in.wav", hops=32)
+    graph = _chain_graph(tmp_path)
+    release = threading.Event()
+    other = threading.Thread(target=release.wait, daemon=True)
+    other.start()
+    try:
+        result = flowears.run(graph, output_dir=tmp_path, batch=8, processes=2)
+    finally:
+        release.set()
+        other.join()
+    assert len(result.stages) == 1
+    assert len(flowears.run(graph, output_dir=tmp_path, batch=8, processes=2).stages) == 2
