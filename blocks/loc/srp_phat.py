@@ -917,7 +917,8 @@ def probabilities(energy: np.ndarray, e_t: float, later: tuple[float, ...] = DEF
 def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables, count: int = 4,
              e_t: float = 0.0015, candidates: int = 2, max_cells: int = 4, exhaustive: bool = False,
              refine: bool = True, later: tuple[float, ...] = DEFAULT_PROBABILITIES,
-             smoother: CrossSpectrumSmoother | None = None, removal: str = "clean") -> np.ndarray:
+             smoother: CrossSpectrumSmoother | None = None, removal: str = "clean",
+             reestimate: int = 0, reestimate_sources: int = 2) -> np.ndarray:
     """Q potential sources per frame.
 
     Parameters
@@ -937,6 +938,10 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
     removal : {"clean", "projection"}
         How a source found is removed before the next search: :func:`remove_source`, or
         :func:`project_out` of its steering vector from the spectra (only without smoothing).
+    reestimate : int
+        Passes of :func:`reestimate_directions` after the Q searches (0: none; only with ``"clean"``).
+    reestimate_sources : int
+        How many of the first sources are re-estimated (the others are only removed).
 
     Returns
     -------
@@ -959,6 +964,8 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
     if smoother is not None:
         smoother.process(cross)
     weight_mean = mean_weights(cross[2]) if removal == "clean" and count > 1 else None
+    relax = reestimate > 0 and removal == "clean" and count > 1 and reestimate_sources > 0
+    original = cross[:2].copy() if relax else None
     for q in range(count):
         r = max_filter(correlations(cross[0], cross[1], tables), tables)
         u, e = search(r, tables, candidates, max_cells, exhaustive, refine)
@@ -970,8 +977,49 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
             else:
                 y = project_out(y, u, tables)
                 cross = cross_spectra(y, tables)
+    if relax:
+        cross[:2] = original
+        for _ in range(reestimate):
+            reestimate_directions(cross, out, tables, weight_mean, min(reestimate_sources, count))
     out[:, :, 4] = probabilities(out[:, :, 3], e_t, later)
     return out
+
+
+def reestimate_directions(cross: np.ndarray, found: np.ndarray, tables: SrpTables,
+                          weight_mean: tuple[np.ndarray, np.ndarray], sources: int) -> None:
+    """One pass of re-estimating each of the first sources with the others removed (RELAX), in place.
+
+    A search finds the maximum of a map that still holds the sources not yet found: where two sources'
+    delays are close in some pairs (on the cube, two talkers at elevations 0 and 5 degrees differ by 81 us
+    in the four vertical pairs, a fraction of a correlation lobe below 4 kHz), the other's lobe shifts the
+    peak towards it.  Here each source ``q < sources`` is refined again (:func:`_refine`, from its
+    estimate) on the cross-spectra with the other re-estimated sources removed (:func:`remove_source`, at
+    their current directions and energies; the later, weaker potentials are left in: removing them too
+    measured no better on the hard scene and costs a removal each); its direction is replaced, its energy
+    (hence its probability) is kept, so that detection does not change with it.
+
+    Parameters
+    ----------
+    cross : numpy.ndarray
+        ``(3, P, T, Kb)`` cross-spectra before any removal; left as they are.
+    found : numpy.ndarray
+        ``(T, Q, 5)`` potentials of the Q searches; the directions of the first ``sources`` are updated.
+    weight_mean : tuple of numpy.ndarray
+        :func:`mean_weights` of the magnitudes.
+    sources : int
+        Sources re-estimated.
+    """
+    work = np.empty_like(cross)
+    work[2] = cross[2]
+    for q in range(sources):
+        work[:2] = cross[:2]
+        for other in range(sources):
+            if other != q:
+                remove_source(work, found[:, other, :3].astype(np.float64), found[:, other, 3], tables,
+                              weight_mean)
+        r = max_filter(correlations(work[0], work[1], tables), tables)
+        u, _ = _refine(r, found[:, q, :3].astype(np.float64), tables)
+        found[:, q, :3] = u
 
 
 def stream_array(block: Block, meta: StreamMeta) -> MicArray:
@@ -1041,6 +1089,11 @@ class SrpPhat(Block):
                     doc="how a source found is removed before the next search: subtract its fitted plane wave "
                         "from the cross-spectra, or project its steering vector out of the spectra (no smoothing)")
 
+    reestimate = Param(int, default=0, ge=0, le=4,
+                       doc="passes re-estimating each of the first sources with the others removed (RELAX); "
+                           "0: off. Removes the pull of a simultaneous talker (removal 'clean' only)")
+    reestimate_sources = Param(int, default=2, ge=1, le=16, doc="how many of the first sources are re-estimated")
+
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
         stream_array(self, meta)
@@ -1068,10 +1121,11 @@ class SrpPhat(Block):
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
         out = srp_phat(spectra, weights, self._tables, self.count, self.e_t, self.candidates, self.max_cells,
-                       self.method == "exhaustive", self.refine, self._later, self._smoother, self.removal)
+                       self.method == "exhaustive", self.refine, self._later, self._smoother, self.removal,
+                       self.reestimate, self.reestimate_sources)
         return {"potentials": fold_to_side(out, self._normal)}
 
 
 __all__ = ["SrpPhat", "SrpTables", "make_tables", "band_bins", "weighted_phat", "cross_spectra", "correlations",
            "cross_correlations", "CrossSpectrumSmoother", "search", "remove_source", "mean_weights", "project_out",
-           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere"]
+           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions"]

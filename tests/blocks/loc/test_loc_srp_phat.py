@@ -97,6 +97,50 @@ def test_clean_keeps_a_second_source_that_shares_pair_delays_with_the_first():
     assert kept_clean > 0.45 and kept_proj < 0.6 * kept_clean, (kept_clean, kept_proj)   # 0.54 and 0.21
 
 
+def _direction(az_deg: float, el_deg: float) -> np.ndarray:
+    az, el = np.radians(az_deg), np.radians(el_deg)
+    return np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+
+
+def test_reestimation_removes_most_of_the_pull_of_a_simultaneous_talker():
+    # the hard scene's talkers: their delays differ by 81 us only on the cube's vertical pairs, so each
+    # search's peak leans towards the other talker's lobe; re-estimating each with the other removed
+    # halves the error (0.60 -> 0.32 and 0.60 -> 0.31 degrees) and keeps the energies
+    rng = np.random.default_rng(0)
+    pos = positions("cube8")
+    tables = sp.make_tables(pos, 48000, 1024)
+    a, b = _direction(30, 5), _direction(-60, 0)
+    xa = plane_wave(pos, a, 48000, 1024, 40, rng)
+    xb = plane_wave(pos, b, 48000, 1024, 40, rng)
+    own = rng.random((40, 1, xa.shape[2])) < 0.5
+    x = (np.where(own, xa, 0.3 * xa) + np.where(own, 0.3 * xb, xb) + sensor_noise(xa.shape, 20, rng)
+         ).astype(np.complex64)
+    outs = [sp.srp_phat(x, None, tables, count=4, reestimate=passes) for passes in (0, 1)]
+    errors = [[np.median(np.minimum(angle_deg(o[:, 0, :3], v), angle_deg(o[:, 1, :3], v))) for v in (a, b)]
+              for o in outs]
+    np.testing.assert_array_equal(outs[1][:, :, 3:], outs[0][:, :, 3:])
+    before, after = np.array(errors)
+    assert np.all(before > 0.45) and np.all(after < 0.6 * before), errors
+
+
+def test_reestimation_is_batch_invariant():
+    rng = np.random.default_rng(4)
+    arr = MicArray.from_param("cube8")
+    x = (plane_wave(arr.positions, _direction(30, 5), 48000, 1024, 20, rng)
+         + plane_wave(arr.positions, _direction(-60, 0), 48000, 1024, 20, rng))
+    x = (x + sensor_noise(x.shape, 5, rng)).astype(np.complex64)
+    w = rng.uniform(0, 1, x.shape).astype(np.float32)
+    meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=arr)
+    block = dict(count=3, reestimate=1)
+    whole = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta)["potentials"]
+    plain = run_block(SrpPhat(count=3), {"spectra": x, "weights": w}, meta)["potentials"]
+    assert not np.array_equal(whole[:, :2, :3], plain[:, :2, :3])
+    np.testing.assert_array_equal(whole[:, 2], plain[:, 2])       # the third potential is not re-estimated
+    for batch in (1, 7):
+        part = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=batch)["potentials"]
+        np.testing.assert_array_equal(part, whole)
+
+
 def test_clean_removes_the_side_lobes_of_a_lone_source():
     rng = np.random.default_rng(22)
     pos = positions("manyears_robot8")
