@@ -21,7 +21,11 @@ blocks:
   # frame a little faster, so the first frames of each word, where the direct sound is above the reverberation,
   # weigh more than the tail. Hard scene (RT60 1 s, 0 dB) detection 0.78 -> 0.86; docs/manyears.md.
   weight:   {type: noise.SnrWeight, alpha_d: 0.15}
-  loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}"}
+  # source_distance 1.6 m: talkers at conversational distance. On an array that is not centrosymmetric (the
+  # robot's) the far-field model finds a talker 1.6 m away 1.6 deg off (median over directions, 3.4 at most);
+  # the block corrects its estimates for that distance. Moving A 2.6 -> 1.4 deg, moving B 2.1 -> 1.5 deg
+  # median error; the cube's scenes change by 0.03 deg at most (docs/blocks/localization.md).
+  loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}", source_distance: 1.6}
   # delete_time 0.35 s (block default 0.5): a track without established evidence goes after 0.35 s without it;
   # talkers' tracks still outlive sentence pauses (the allowance grows to delete_time_max with evidence), while
   # the short tracks on reflections and reverberation tails, more confident with alpha_d 0.15, go sooner.

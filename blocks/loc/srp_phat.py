@@ -1022,6 +1022,91 @@ def reestimate_directions(cross: np.ndarray, found: np.ndarray, tables: SrpTable
         found[:, q, :3] = u
 
 
+NEAR_FIELD_LEVEL = 3   # icosphere of the near-field table: 642 points, 0.2 s of CPU at start
+NEAR_FIELD_NEIGHBOURS = 3
+
+
+@dataclass(frozen=True, eq=False)
+class NearFieldCorrection:
+    """Far-field estimates of sources at a known distance, and the offsets back to their true directions.
+
+    Attributes
+    ----------
+    estimates : numpy.ndarray
+        ``(G, 3)`` where :func:`srp_phat` finds a noise-free spherical wave from each point of an icosphere
+        at the distance (from the microphones' centroid).
+    offsets : numpy.ndarray
+        ``(G, 3)`` each point minus its estimate.
+    """
+
+    estimates: np.ndarray
+    offsets: np.ndarray
+
+    def apply(self, potentials: np.ndarray) -> np.ndarray:
+        """``(T, Q, 5)`` potentials with each direction moved by the offset at its estimate (a copy).
+
+        The offset is interpolated between the table's nearest estimates (inverse-angle weights).
+        """
+        out = potentials.copy()
+        u = out[..., :3].reshape(-1, 3).astype(np.float64)
+        if u.shape[0] == 0:
+            return out
+        cos = dot3(u, self.estimates)                                   # the same bits whatever the batch
+        k = min(NEAR_FIELD_NEIGHBOURS, cos.shape[1])
+        idx = np.argpartition(-cos, k - 1, axis=1)[:, :k]
+        angle = np.arccos(np.clip(np.take_along_axis(cos, idx, axis=1), -1.0, 1.0))
+        w = 1.0 / (angle + 1e-6)
+        w /= np.add.reduce(w, axis=1, keepdims=True)
+        v = u + np.add.reduce(self.offsets[idx] * w[:, :, None], axis=1)
+        v /= np.sqrt(np.add.reduce(v * v, axis=1, keepdims=True))
+        out[..., :3] = v.reshape(out.shape[:-1] + (3,)).astype(np.float32)
+        return out
+
+
+def near_field_correction(tables: SrpTables, sample_rate: float, frame_length: int, distance: float,
+                          speed_of_sound: float = SPEED_OF_SOUND, level: int = NEAR_FIELD_LEVEL,
+                          normal: np.ndarray | None = None) -> NearFieldCorrection:
+    """Tabulate the bias of the far-field model for sources ``distance`` metres from the microphones' centroid.
+
+    The pair delays of a source at finite distance are not those of a plane wave.  On a centrosymmetric array
+    (the cube) the difference is the same on a pair and its mirror image and leaves the maximum in place
+    (0.11 degrees median at 1.6 m, the refinement's own residue); on others it shifts it (the robot array:
+    1.6 degrees median, 3.4 at most, at 1.6 m).  The spherical wave from each point of an icosphere of
+    ``level`` is localized by :func:`srp_phat` itself (plain PHAT, one frame each, so the band, grid and
+    refinement are those of the search), which gives the table.  Interpolated between 3 neighbours, the
+    642 points of level 3 give the offsets of the 2562 of level 4 within 0.08 degrees (median).
+
+    Parameters
+    ----------
+    tables : SrpTables
+        From :func:`make_tables`.
+    sample_rate, frame_length : float, int
+        Hz, FFT size N.
+    distance : float
+        Metres from the microphones' centroid.
+    speed_of_sound : float
+        m/s, as in the tables.
+    level : int
+        Icosphere subdivisions of the table.
+    normal : numpy.ndarray, optional
+        A planar array's listening side (:func:`~.planar.planar_normal`): the table holds the points on that
+        side and their estimates folded to it, for potentials that are folded before the correction.
+    """
+    pos = tables.positions                                              # s (positions / c)
+    centre = pos.mean(axis=0)
+    points = icosphere(level).points
+    if normal is not None:
+        points = points[points @ normal >= 0]
+    omega = 2 * np.pi * np.arange(frame_length // 2 + 1) * sample_rate / frame_length
+    estimates = np.empty_like(points)
+    for a in range(0, points.shape[0], 256):
+        src = centre + (distance / speed_of_sound) * points[a:a + 256]
+        delay = np.sqrt(np.add.reduce((src[:, None, :] - pos[None]) ** 2, axis=2))     # (n, M) s
+        x = np.exp(-1j * omega[None, None, :] * delay[:, :, None]).astype(np.complex64)
+        estimates[a:a + 256] = fold_to_side(srp_phat(x, None, tables, count=1), normal)[:, 0, :3]
+    return NearFieldCorrection(estimates, points - estimates)
+
+
 def stream_array(block: Block, meta: StreamMeta) -> MicArray:
     """The block's ``array`` parameter, else the stream's; a :class:`BlockError` if neither is known."""
     arr = block.array if block.array is not None else meta.array
@@ -1093,6 +1178,10 @@ class SrpPhat(Block):
                        doc="passes re-estimating each of the first sources with the others removed (RELAX); "
                            "0: off. Removes the pull of a simultaneous talker (removal 'clean' only)")
     reestimate_sources = Param(int, default=2, ge=1, le=16, doc="how many of the first sources are re-estimated")
+    source_distance = Param(float, default=None, nullable=True, gt=0, unit="m",
+                            doc="distance of the sources from the microphones' centroid, to correct the "
+                                "far-field model's bias for near sources (arrays that are not centrosymmetric); "
+                                "null: off")
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
@@ -1118,14 +1207,21 @@ class SrpPhat(Block):
         if alpha and self.removal == "projection":
             raise BlockError(f"{self.type_name}: removal 'projection' works on single frames: set smoothing to 0")
         self._smoother = CrossSpectrumSmoother(self._tables.pairs.shape[0], self._tables.bins.size, alpha)
+        self._near = (None if self.source_distance is None else
+                      near_field_correction(self._tables, meta.sample_rate, meta.frame_length,
+                                            self.source_distance, self.speed_of_sound, normal=self._normal))
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
         out = srp_phat(spectra, weights, self._tables, self.count, self.e_t, self.candidates, self.max_cells,
                        self.method == "exhaustive", self.refine, self._later, self._smoother, self.removal,
                        self.reestimate, self.reestimate_sources)
-        return {"potentials": fold_to_side(out, self._normal)}
+        out = fold_to_side(out, self._normal)
+        if self._near is not None:
+            out = self._near.apply(out)
+        return {"potentials": out}
 
 
 __all__ = ["SrpPhat", "SrpTables", "make_tables", "band_bins", "weighted_phat", "cross_spectra", "correlations",
            "cross_correlations", "CrossSpectrumSmoother", "search", "remove_source", "mean_weights", "project_out",
-           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions"]
+           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions",
+           "NearFieldCorrection", "near_field_correction"]

@@ -316,3 +316,41 @@ def test_energy_alone_is_the_energy_of_the_newton_step():
     np.testing.assert_array_equal(sp._energy_at(r, u, tables, base), full[0])
     np.testing.assert_allclose(full[0], sp._sample_cubic(r, sp._lag_positions(u[:, None, :], tables))[:, 0],
                                rtol=1e-5, atol=1e-5)
+
+
+def _spherical_wave(pos: np.ndarray, source: np.ndarray, frames: int, rng: np.random.Generator) -> np.ndarray:
+    """Spectra ``(T, M, K)`` at 48 kHz, N 1024, of white noise from a point ``source`` (m) at finite distance."""
+    delay = np.linalg.norm(source[None, :] - pos, axis=1) / C
+    w = 2 * np.pi * np.arange(513) * 48000 / 1024
+    s = rng.standard_normal((frames, 1, 513)) + 1j * rng.standard_normal((frames, 1, 513))
+    return s * np.exp(-1j * w[None, None, :] * delay[None, :, None])
+
+
+def test_near_field_correction_removes_the_far_field_models_bias_on_the_robot_array():
+    # moving scene A's talker, 1.64 m from the robot array's centroid: the far-field model finds it 2.5 degrees
+    # away (az 45.9, el 23.6 for 43.7, 22.4); the correction for a 1.6 m distance brings it within 0.3
+    rng = np.random.default_rng(2)
+    arr = MicArray.from_param("manyears_robot8")
+    truth = _direction(43.66, 22.42)
+    source = arr.positions.mean(axis=0) + 1.64 * truth
+    x = (_spherical_wave(arr.positions, source, 12, rng) + sensor_noise((12, 8, 513), 30, rng)).astype(np.complex64)
+    meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=arr)
+    far = run_block(SrpPhat(count=2, smoothing=0.0), {"spectra": x}, meta)["potentials"]
+    near = run_block(SrpPhat(count=2, smoothing=0.0, source_distance=1.6), {"spectra": x}, meta)["potentials"]
+    assert np.all(angle_deg(far[:, 0, :3], truth) > 2.0)
+    assert np.all(angle_deg(near[:, 0, :3], truth) < 0.3), angle_deg(near[:, 0, :3], truth)
+    np.testing.assert_array_equal(near[..., 3:], far[..., 3:])
+    for batch in (1, 5):
+        part = run_block(SrpPhat(count=2, smoothing=0.0, source_distance=1.6), {"spectra": x}, meta,
+                         batch=batch)["potentials"]
+        np.testing.assert_array_equal(part, near)
+
+
+def test_near_field_correction_is_small_on_the_centrosymmetric_cube():
+    pos = positions("cube8")
+    tables = sp.make_tables(pos, 48000, 1024)
+    corr = sp.near_field_correction(tables, 48000, 1024, 1.6)
+    shift = np.degrees(np.linalg.norm(corr.offsets, axis=1))
+    assert np.median(shift) < 0.2 and shift.max() < 0.4, (np.median(shift), shift.max())
+    robot = sp.near_field_correction(sp.make_tables(positions("manyears_robot8"), 48000, 1024), 48000, 1024, 1.6)
+    assert np.median(np.degrees(np.linalg.norm(robot.offsets, axis=1))) > 1.0
