@@ -46,13 +46,16 @@ def test_static_two_speakers(scene):
 
 
 def test_moving_a(scene):
-    # ODAS: detection 0.93, median 3.3 deg; ManyEars C: 0.16, 7.0 deg
-    require(scene("moving_a"), detection_rate_min=0.9, loc_error_median_deg_max=3.0, **NO_FALSE_TRACK)
+    # ODAS: detection 0.93, median 3.3 deg; ManyEars C: 0.16, 7.0 deg. Each talker within 2 deg (measured 1.42
+    # and 1.58 deg worst on seeds 0 and 1; 2.80 and 2.73 without loc.source_distance's near-field correction)
+    require(scene("moving_a"), detection_rate_min=0.9, loc_error_median_deg_max=3.0,
+            worst_loc_error_median_deg_max=2.0, **NO_FALSE_TRACK)
 
 
 def test_moving_b_crossing_keeps_the_ids(scene):
-    # ODAS: detection 0.95, median 3.1 deg, ids swapped after the crossing except with its Kalman tracker
-    require(scene("moving_b"), detection_rate_min=0.9, loc_error_median_deg_max=3.0,
+    # ODAS: detection 0.95, median 3.1 deg, ids swapped after the crossing except with its Kalman tracker.
+    # Each talker within 2 deg (1.57 and 1.68 deg worst on seeds 0 and 1; 2.38 and 2.35 without the correction)
+    require(scene("moving_b"), detection_rate_min=0.9, loc_error_median_deg_max=3.0, worst_loc_error_median_deg_max=2.0,
             crossings_min=1, undecided_crossings_max=0, swaps_max=0, **NO_FALSE_TRACK)
 
 
