@@ -1142,6 +1142,8 @@ class SrpPhat(Block):
     rate, frame length, band and array, and probabilities per eq 6.
     """
 
+    cost = 6.3  # relative CPU per frame (flowears.stages), at 2562 points and Q 4
+
     spectra = In(Spectra("M", "K"), doc="STFT frames")
     weights = In(Weights("M", "K"), optional=True, doc="SNR weights zeta (noise.SnrWeight); none: plain PHAT")
     potentials = Out(Potentials("Q"), doc="x, y, z (unit vector), energy, probability")
