@@ -61,7 +61,8 @@ def test_moving_b_crossing_keeps_the_ids(scene):
 
 def test_four_sources(scene):
     # ODAS: detection 0.68, 3.2 s to first detection; ManyEars C: 0.34
-    require(scene("four_sources"), detection_rate_min=0.85, worst_detection_rate_min=0.75, **NO_FALSE_TRACK)
+    require(scene("four_sources"), detection_rate_min=0.85, worst_detection_rate_min=0.75,
+            worst_onset_latency_s_max=3.2, **NO_FALSE_TRACK)
 
 
 def test_hard_scene_reverberant_and_noisy(scene):
