@@ -19,6 +19,14 @@ coordinates of its tangent plane (a density per steradian, so that it compares w
 ``1/(4 pi)`` of false alarms), times ``observation_mass`` (0.0185, the mass on the sphere of the
 two narrow terms of eq 31): both trackers then put the same weight on a matched observation against
 the false-alarm and new-source hypotheses, and ``p_false``, ``p_new`` and ``new_threshold`` carry over.
+
+Optional interacting multiple models (IMM, ``still``): each track runs two filters, the motion model
+above and a "still" one (a much smaller velocity deviation), with a Markov switch between them at
+``switch_rate`` per second.  Each frame: the two filters' states are mixed by the model probabilities,
+each is predicted with its own model and corrected with the same PDA weights, the model probabilities
+are updated from each model's likelihood of the associated observations, and the track's estimate (what
+the assignment, positions and speeds see) is the probability-weighted mean.  A static talker then gets
+the still model's narrow averaging of the reverberation's wander, a moving one the motion model's lag.
 """
 
 from __future__ import annotations
@@ -65,6 +73,35 @@ def _tangent_basis(u: np.ndarray) -> np.ndarray:
     return np.array(basis)
 
 
+def _motion_model(dt: float, alpha: float, beta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Transition ``(6, 6)`` and process noise ``(6, 6)`` of the damped velocity random walk."""
+    a = math.exp(-alpha * dt)
+    b = beta * math.sqrt(1.0 - a * a)
+    eye = np.eye(3)
+    fm = np.block([[eye, dt * a * eye], [np.zeros((3, 3)), a * eye]])
+    g = np.concatenate([dt * b * eye, b * eye])                    # noise enters the velocity, eq 8
+    return fm, g @ g.T
+
+
+def _log_density(u: np.ndarray, cov: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """``(n, Q)`` log Gaussian density per steradian of ``obs`` ``(Q, 3)`` around ``u`` ``(n, 3)``.
+
+    Vectorised form of :meth:`KalmanBank.log_likelihood` without the mass: azimuthal-equidistant
+    coordinates in each tangent plane, ``cov`` ``(n, 3, 3)`` (position covariance plus observation noise)
+    projected on it.
+    """
+    basis = _tangent_basis(u)                                      # (n, 2, 3)
+    theta = np.arccos(np.clip(u @ obs.T, -1.0, 1.0))               # (n, Q)
+    proj = basis @ obs.T                                           # (n, 2, Q)
+    norm = np.sqrt(_einsum("niq,niq->nq", proj, proj))
+    e = proj * (theta / np.maximum(norm, 1e-300))[:, None, :]      # (n, 2, Q)
+    s = basis @ cov @ basis.transpose(0, 2, 1)                     # (n, 2, 2)
+    a, b, d = s[:, 0, 0], s[:, 0, 1], s[:, 1, 1]
+    det = a * d - b * b
+    maha = (d[:, None] * e[:, 0] ** 2 - 2.0 * b[:, None] * e[:, 0] * e[:, 1] + a[:, None] * e[:, 1] ** 2) / det[:, None]
+    return -0.5 * maha - LOG_2PI - 0.5 * np.log(det)[:, None]
+
+
 class KalmanBank:
     """The Kalman filters of all tracked sources: states ``(n, 6)``, covariances ``(n, 6, 6)``.
 
@@ -80,39 +117,108 @@ class KalmanBank:
         Scale of the assignment likelihood (see the module documentation).
     spawn_spread : float
         Standard deviation of a new filter's position (about radians).
+    still : (float, float) or None
+        ``alpha, beta`` (1/s) of a second, still model: interacting multiple models (module docs); None: off.
+    switch_rate : float
+        Markov switch rate between the two models (1/s), with ``still``.
     """
 
     def __init__(self, dt: float, alpha: float = 0.5, beta: float = 0.2, observation_std: float = 0.035,
-                 observation_mass: float = 0.0185, spawn_spread: float = 0.09) -> None:
-        a = math.exp(-alpha * dt)
-        b = beta * math.sqrt(1.0 - a * a)
-        eye = np.eye(3)
-        self.Fm = np.block([[eye, dt * a * eye], [np.zeros((3, 3)), a * eye]])
-        g = np.concatenate([dt * b * eye, b * eye])                # noise enters the velocity, eq 8
-        self.Qm = g @ g.T
+                 observation_mass: float = 0.0185, spawn_spread: float = 0.09,
+                 still: tuple[float, float] | None = None, switch_rate: float = 0.5) -> None:
+        self.Fm, self.Qm = _motion_model(dt, alpha, beta)
         self.r2 = observation_std ** 2
         self._r2_eye = self.r2 * np.eye(3)
         self.log_mass = math.log(observation_mass)
         self.P0 = np.diag([spawn_spread ** 2] * 3 + [beta ** 2] * 3)
         self.x = np.zeros((0, 6))
         self.P = np.zeros((0, 6, 6))
+        self.imm = still is not None
+        if self.imm:
+            # models m = 0 (motion) and 1 (still): per-model states (2, n, 6), covariances (2, n, 6, 6),
+            # probabilities (n, 2); the Markov chain switches with probability 1 - exp(-rate dt) per frame
+            f1, q1 = _motion_model(dt, *still)
+            self.F2 = np.stack([self.Fm, f1])
+            self.Q2 = np.stack([self.Qm, q1])
+            self.P02 = np.stack([self.P0, np.diag([spawn_spread ** 2] * 3 + [still[1] ** 2] * 3)])
+            p = -math.expm1(-switch_rate * dt)
+            self.Pi = np.array([[1.0 - p, p], [p, 1.0 - p]])     # Pi[i, j] = P(model j now | model i before)
+            self.xm = np.zeros((2, 0, 6))
+            self.Pm = np.zeros((2, 0, 6, 6))
+            self.mu = np.zeros((0, 2))
 
     @property
     def n(self) -> int:
         return self.x.shape[0]
 
     def predict(self) -> None:
+        if self.imm:
+            self._imm_predict()
+            return
         self.x = self.x @ self.Fm.T
         p = self.Fm @ self.P @ self.Fm.T
         p += self.Qm
         self.P = p
         self._project()
 
-    def _project(self) -> None:
-        """Position back on the unit sphere, velocity tangent to it (in place)."""
-        pos, vel = self.x[:, :3], self.x[:, 3:]
+    def _project(self, x: np.ndarray | None = None) -> None:
+        """Position back on the unit sphere, velocity tangent to it (in place; default: ``self.x``)."""
+        x = self.x if x is None else x
+        pos, vel = x[:, :3], x[:, 3:]
         pos /= np.sqrt(_einsum("nk,nk->n", pos, pos))[:, None]
         vel -= _einsum("nk,nk->n", vel, pos)[:, None] * pos
+
+    # interacting multiple models ------------------------------------------------------------------
+    def _imm_predict(self) -> None:
+        """Mixing of the two models' filters, per-model prediction, combined prediction."""
+        if not self.n:
+            return
+        c = self.mu @ self.Pi                                      # (n, 2) predicted model probabilities
+        w = self.mu[:, :, None] * self.Pi[None, :, :] / np.maximum(c, 1e-300)[:, None, :]   # (n, i, j)
+        x0 = _einsum("nij,ink->jnk", w, self.xm)                   # (2, n, 6) mixed initial states
+        for j in range(2):
+            self._project(x0[j])
+        d = self.xm[:, None] - x0[None]                            # (i, j, n, 6)
+        p0 = _einsum("nij,inab->jnab", w, self.Pm)
+        p0 += _einsum("nij,ijna,ijnb->jnab", w, d, d)
+        xp = _einsum("jab,jnb->jna", self.F2, x0)
+        pp = self.F2[:, None] @ p0 @ self.F2.transpose(0, 2, 1)[:, None]
+        pp += self.Q2[:, None]
+        for j in range(2):
+            self._project(xp[j])
+        self.xm, self.Pm, self.mu = xp, pp, c
+        self._combine()
+
+    def _combine(self) -> None:
+        """The track estimate: probability-weighted mean of the models (position back on the sphere)."""
+        x = _einsum("nj,jnk->nk", self.mu, self.xm)
+        d = self.xm - x[None]
+        P = _einsum("nj,jnab->nab", self.mu, self.Pm)
+        P += _einsum("nj,jna,jnb->nab", self.mu, d, d)
+        self._project(x)
+        self.x, self.P = x, P
+
+    def _imm_update(self, obs: np.ndarray, p_pair: np.ndarray, p_seen: np.ndarray) -> None:
+        """Per-model PDA with the assignment's weights, model probabilities from their likelihoods."""
+        n = self.n
+        # model likelihood of the associated observations, relative to the combined prediction's (with
+        # which the assignment computed p_pair): L_j = (1 - p_seen) + sum_q p_pair N_j(o_q) / N(o_q)
+        log_c = _log_density(self.x[:, :3], self.P[:, :3, :3] + self._r2_eye, obs)           # (n, Q)
+        pos = self.xm[:, :, :3].reshape(2 * n, 3)
+        cov = self.Pm[:, :, :3, :3].reshape(2 * n, 3, 3) + self._r2_eye
+        log_m = _log_density(pos, cov, obs).reshape(2, n, -1)
+        ratio = np.exp(np.minimum(log_m - log_c[None], 50.0))     # (2, n, Q)
+        lik = (1.0 - p_seen)[None] + _einsum("nq,jnq->jn", p_pair, ratio)                      # (2, n)
+        mu = self.mu * lik.T
+        total = mu.sum(axis=1, keepdims=True)
+        ok = total[:, 0] > 0.0
+        mu[ok] /= total[ok]
+        mu[~ok] = self.mu[~ok]
+        x2, p2 = self._pda(self.xm.reshape(2 * n, 6).copy(), self.Pm.reshape(2 * n, 6, 6), obs,
+                           np.concatenate([p_pair, p_pair]), np.concatenate([p_seen, p_seen]))
+        self._project(x2)
+        self.xm, self.Pm, self.mu = x2.reshape(2, n, 6), p2.reshape(2, n, 6, 6), mu
+        self._combine()
 
     def log_likelihood(self, obs: np.ndarray) -> np.ndarray:
         """``(n, Q)`` log of ``observation_mass`` x the predicted Gaussian density per steradian."""
@@ -144,15 +250,23 @@ class KalmanBank:
         """PDA correction of each filter with the assignment probabilities ``p_pair`` ``(n, Q)``."""
         if not obs.shape[0] or not np.maximum.reduce(p_seen) > 0.0:
             return
-        u = self.x[:, :3]
+        if self.imm:
+            self._imm_update(obs, p_pair, p_seen)
+            return
+        self.x, self.P = self._pda(self.x, self.P, obs, p_pair, p_seen)
+        self._project()
+
+    def _pda(self, x: np.ndarray, P: np.ndarray, obs: np.ndarray, p_pair: np.ndarray,
+             p_seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """PDA-corrected states ``(n, 6)`` and covariances ``(n, 6, 6)`` (``x`` is updated in place)."""
+        u = x[:, :3]
         innov = obs[None, :, :] - u[:, None, :]                    # (n, Q, 3)
-        P = self.P
         s = P[:, :3, :3] + self._r2_eye
         k = P[:, :, :3] @ _inv(s)                                  # (n, 6, 3)
         nu = _einsum("nq,nqk->nk", p_pair, innov)                  # combined innovation
         spread = _einsum("nq,nqi,nqj->nij", p_pair, innov, innov)
         spread -= nu[:, :, None] * nu[:, None, :]
-        self.x += _einsum("nij,nj->ni", k, nu)
+        x += _einsum("nij,nj->ni", k, nu)
         kt = k.transpose(0, 2, 1)
         p_c = P - k @ s @ kt
         beta0 = (1.0 - p_seen)[:, None, None]
@@ -162,8 +276,7 @@ class KalmanBank:
         P += k @ spread @ kt
         P = P + P.transpose(0, 2, 1)
         P *= 0.5
-        self.P = P
-        self._project()
+        return x, P
 
     def positions(self) -> np.ndarray:
         return self.x[:, :3]
@@ -177,10 +290,19 @@ class KalmanBank:
         d = direction / np.linalg.norm(direction)
         self.x = np.concatenate([self.x, np.concatenate([d, np.zeros(3)])[None]])
         self.P = np.concatenate([self.P, self.P0[None]])
+        if self.imm:
+            self.xm = np.concatenate([self.xm, np.broadcast_to(self.x[-1], (2, 1, 6))], axis=1)
+            self.Pm = np.concatenate([self.Pm, self.P02[:, None]], axis=1)
+            self.mu = np.concatenate([self.mu, [[0.5, 0.5]]])
+            self._combine()
 
     def remove(self, keep: np.ndarray) -> None:
         self.x = self.x[keep]
         self.P = self.P[keep]
+        if self.imm:
+            self.xm = self.xm[:, keep]
+            self.Pm = self.Pm[:, keep]
+            self.mu = self.mu[keep]
 
 
 def make_kalman_tracker(slots: int = 8, dt: float = 512 / 48000, config: TrackerConfig | None = None,
@@ -203,12 +325,24 @@ class Kalman(TrackerBlock):
     spawn_spread = Param(float, default=5.0, gt=0, le=60, unit="deg",
                          doc="position standard deviation of a new filter")
 
+    still_motion = Param(list, default=None,
+                         doc="alpha (1/s), beta (1/s) of a second, still velocity model: interacting multiple "
+                             "models per track (e.g. [0.5, 0.005]); default: off, one model")
+    model_switch_rate = Param(float, default=0.5, gt=0, le=100, unit="1/s",
+                              doc="Markov switch rate between the motion and still models (with still_motion)")
+
     def make_bank(self, dt: float, rng: np.random.Generator) -> KalmanBank:
         alpha, beta = self._floats("motion", 2)
         if alpha < 0 or beta <= 0:
             self._bad("motion", "needs alpha >= 0 and beta > 0")
+        still = None
+        if self.still_motion is not None:
+            still = tuple(self._floats("still_motion", 2))
+            if still[0] < 0 or still[1] <= 0:
+                self._bad("still_motion", "needs alpha >= 0 and beta > 0")
         return KalmanBank(dt, alpha=alpha, beta=beta, observation_std=math.radians(self.observation_std),
-                          observation_mass=self.observation_mass, spawn_spread=math.radians(self.spawn_spread))
+                          observation_mass=self.observation_mass, spawn_spread=math.radians(self.spawn_spread),
+                          still=still, switch_rate=self.model_switch_rate)
 
 
 __all__ = ["Kalman", "KalmanBank", "make_kalman_tracker"]

@@ -1,0 +1,85 @@
+"""The Kalman bank's optional interacting multiple models (a motion and a still velocity model per track)."""
+
+import math
+
+import numpy as np
+
+from flowears.blocks.track.kalman import Kalman, KalmanBank
+from flowears.blocks.track.synthetic import angle_deg, direction
+
+DT = 512 / 48000
+STD = math.radians(2.0)
+
+
+def _noisy(truth: np.ndarray, seed: int) -> np.ndarray:
+    """``truth`` ``(T, 3)`` with isotropic Gaussian noise of 2 degrees, back on the sphere."""
+    obs = truth + np.random.default_rng(seed).normal(0.0, STD, truth.shape)
+    return obs / np.linalg.norm(obs, axis=1, keepdims=True)
+
+
+def _follow(b: KalmanBank, obs: np.ndarray) -> np.ndarray:
+    """Positions ``(T, 3)`` of one track fed one certain observation per frame."""
+    b.spawn(obs[0])
+    out = []
+    for o in obs:
+        b.predict()
+        b.update(o[None], np.ones((1, 1)), np.ones(1))
+        out.append(b.positions()[0].copy())
+    return np.array(out)
+
+
+def _bank(imm: bool) -> KalmanBank:
+    return KalmanBank(DT, observation_std=STD, still=(0.5, 0.005) if imm else None, switch_rate=0.05)
+
+
+def test_still_source_converges_much_tighter_with_the_still_model():
+    truth = np.broadcast_to(direction(40.0, 10.0), (1500, 3))
+    errors = []
+    for imm in (False, True):
+        err = angle_deg(_follow(_bank(imm), _noisy(truth, 1)), truth)[500:]      # after 5 s
+        errors.append(np.sqrt(np.mean(err ** 2)))
+    single, imm = errors
+    assert imm < 0.5 * single, errors
+    b = _bank(True)
+    _follow(b, _noisy(truth, 2))
+    assert b.mu[0, 1] > 0.9                                           # the still model took over
+
+
+def test_moving_source_is_still_followed():
+    t = np.arange(1500) * DT
+    truth = direction(-60.0 + 20.0 * t, 5.0)                          # 20 deg/s along the azimuth
+    obs = _noisy(truth, 3)
+    single = angle_deg(_follow(_bank(False), obs), truth)[100:]
+    b = _bank(True)
+    err = angle_deg(_follow(b, obs), truth)[100:]
+    assert np.median(err) < 1.3 * np.median(single) + 0.1, (np.median(err), np.median(single))
+    assert np.percentile(err, 95) < 3.0
+    assert b.mu[0, 0] > 0.5                                           # the motion model holds
+    speed = math.degrees(b.speeds()[0])
+    assert 15.0 < speed < 25.0
+
+
+def test_imm_keeps_positions_on_the_sphere_and_models_per_track():
+    b = _bank(True)
+    for az in (0.0, 90.0, -120.0):
+        b.spawn(direction(az, 80.0 if az == 90.0 else 0.0))
+    obs = direction(np.array([2.0, 91.0]), np.array([0.0, 79.0]))
+    p_pair = np.array([[0.9, 0.0], [0.0, 0.6], [0.05, 0.05]])
+    for _ in range(30):
+        b.predict()
+        b.update(obs, p_pair, np.minimum(p_pair.sum(axis=1), 1.0))
+    np.testing.assert_allclose(np.linalg.norm(b.positions(), axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("nk,nk->n", b.x[:, :3], b.x[:, 3:]), 0.0, atol=1e-12)
+    np.testing.assert_allclose(b.mu.sum(axis=1), 1.0, atol=1e-12)
+    assert angle_deg(b.positions()[0], obs[0]) < 1.0
+    b.remove(np.array([True, False, True]))
+    assert b.xm.shape == (2, 2, 6) and b.Pm.shape == (2, 2, 6, 6) and b.mu.shape == (2, 2)
+    b.predict()
+    b.update(obs[:0], np.zeros((2, 0)), np.zeros(2))                 # no observation: probabilities predicted
+    np.testing.assert_allclose(b.mu.sum(axis=1), 1.0, atol=1e-12)
+
+
+def test_block_parameter_turns_it_on():
+    block = Kalman(still_motion=[0.5, 0.005], model_switch_rate=0.5)
+    assert block.make_bank(DT, np.random.default_rng(0)).imm
+    assert not Kalman().make_bank(DT, np.random.default_rng(0)).imm
