@@ -176,16 +176,14 @@ class KalmanBank:
         c = self.mu @ self.Pi                                      # (n, 2) predicted model probabilities
         w = self.mu[:, :, None] * self.Pi[None, :, :] / np.maximum(c, 1e-300)[:, None, :]   # (n, i, j)
         x0 = _einsum("nij,ink->jnk", w, self.xm)                   # (2, n, 6) mixed initial states
-        for j in range(2):
-            self._project(x0[j])
+        self._project(x0.reshape(-1, 6))                           # a view: both models at once
         d = self.xm[:, None] - x0[None]                            # (i, j, n, 6)
         p0 = _einsum("nij,inab->jnab", w, self.Pm)
         p0 += _einsum("nij,ijna,ijnb->jnab", w, d, d)
         xp = _einsum("jab,jnb->jna", self.F2, x0)
         pp = self.F2[:, None] @ p0 @ self.F2.transpose(0, 2, 1)[:, None]
         pp += self.Q2[:, None]
-        for j in range(2):
-            self._project(xp[j])
+        self._project(xp.reshape(-1, 6))
         self.xm, self.Pm, self.mu = xp, pp, c
         self._combine()
 
@@ -203,10 +201,12 @@ class KalmanBank:
         n = self.n
         # model likelihood of the associated observations, relative to the combined prediction's (with
         # which the assignment computed p_pair): L_j = (1 - p_seen) + sum_q p_pair N_j(o_q) / N(o_q)
-        log_c = _log_density(self.x[:, :3], self.P[:, :3, :3] + self._r2_eye, obs)           # (n, Q)
-        pos = self.xm[:, :, :3].reshape(2 * n, 3)
-        cov = self.Pm[:, :, :3, :3].reshape(2 * n, 3, 3) + self._r2_eye
-        log_m = _log_density(pos, cov, obs).reshape(2, n, -1)
+        # combined (rows :n) and per-model (model-major) densities in one call
+        pos = np.concatenate([self.x[:, :3], self.xm[:, :, :3].reshape(2 * n, 3)])
+        cov = np.concatenate([self.P[:, :3, :3], self.Pm[:, :, :3, :3].reshape(2 * n, 3, 3)])
+        cov += self._r2_eye
+        log_all = _log_density(pos, cov, obs)                     # (3n, Q)
+        log_c, log_m = log_all[:n], log_all[n:].reshape(2, n, -1)
         ratio = np.exp(np.minimum(log_m - log_c[None], 50.0))     # (2, n, Q)
         lik = (1.0 - p_seen)[None] + _einsum("nq,jnq->jn", p_pair, ratio)                      # (2, n)
         mu = self.mu * lik.T
