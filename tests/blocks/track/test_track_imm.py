@@ -83,3 +83,14 @@ def test_block_parameter_turns_it_on():
     block = Kalman(still_motion=[0.5, 0.005], model_switch_rate=0.5)
     assert block.make_bank(DT, np.random.default_rng(0)).imm
     assert not Kalman().make_bank(DT, np.random.default_rng(0)).imm
+
+
+def test_a_source_that_starts_walking_after_standing_still_is_caught_up():
+    t = np.arange(2000) * DT
+    truth = direction(np.where(t < 10.0, 0.0, 20.0 * (t - 10.0)), 5.0)   # still 10 s, then 20 deg/s
+    b = KalmanBank(DT, observation_std=STD, still=(0.5, 0.005), switch_rate=0.005)
+    err = angle_deg(_follow(b, _noisy(truth, 4)), truth)
+    start = int(10.0 / DT)
+    assert err[start:].max() < 5.0                                    # measured 3.5 (one model: 2.5)
+    assert np.median(err[-470:]) < 1.0                                # measured 0.65, as one model
+    assert b.mu[0, 0] > 0.5
