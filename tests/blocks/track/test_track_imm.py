@@ -3,9 +3,13 @@
 import math
 
 import numpy as np
+import pytest
 
+from flowears.block import BlockError, StreamMeta
+from flowears.blocks.track import synthetic as sy
 from flowears.blocks.track.kalman import Kalman, KalmanBank
 from flowears.blocks.track.synthetic import angle_deg, direction
+from flowears.testing import run_block
 
 DT = 512 / 48000
 STD = math.radians(2.0)
@@ -79,10 +83,23 @@ def test_imm_keeps_positions_on_the_sphere_and_models_per_track():
     np.testing.assert_allclose(b.mu.sum(axis=1), 1.0, atol=1e-12)
 
 
-def test_block_parameter_turns_it_on():
+def test_block_parameter_turns_it_on_and_batches_do_not_change_the_result():
     block = Kalman(still_motion=[0.5, 0.005], model_switch_rate=0.5)
     assert block.make_bank(DT, np.random.default_rng(0)).imm
     assert not Kalman().make_bank(DT, np.random.default_rng(0)).imm
+    frames = 300
+    a, b = sy.static(30.0, frames, 10.0), sy.moving(-60.0, 20.0, frames, -5.0)
+    b[: frames // 3] = np.nan
+    pot = sy.potentials_stream(np.stack([a, b]), q=4, seed=0)
+    meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024)
+    one = run_block(Kalman(still_motion=[0.5, 0.005]), {"potentials": pot}, meta, batch=1)["tracks"]
+    many = run_block(Kalman(still_motion=[0.5, 0.005]), {"potentials": pot}, meta, batch=64)["tracks"]
+    np.testing.assert_array_equal(one, many)
+    assert (one[:, :, 0] >= 0).sum(axis=1).max() >= 2                # both sources tracked
+    default = run_block(Kalman(), {"potentials": pot}, meta)["tracks"]
+    assert not np.array_equal(one, default)
+    with pytest.raises(BlockError, match="still_motion"):
+        run_block(Kalman(still_motion=[0.5, -1.0]), {"potentials": pot[:5]}, meta)
 
 
 def test_a_source_that_starts_walking_after_standing_still_is_caught_up():
