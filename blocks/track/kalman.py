@@ -125,7 +125,7 @@ class KalmanBank:
 
     def __init__(self, dt: float, alpha: float = 0.5, beta: float = 0.2, observation_std: float = 0.035,
                  observation_mass: float = 0.0185, spawn_spread: float = 0.09,
-                 still: tuple[float, float] | None = None, switch_rate: float = 0.5) -> None:
+                 still: tuple[float, float] | None = None, switch_rate: float = 0.005) -> None:
         self.Fm, self.Qm = _motion_model(dt, alpha, beta)
         self.r2 = observation_std ** 2
         self._r2_eye = self.r2 * np.eye(3)
@@ -328,8 +328,9 @@ class Kalman(TrackerBlock):
     still_motion = Param(list, default=None,
                          doc="alpha (1/s), beta (1/s) of a second, still velocity model: interacting multiple "
                              "models per track (e.g. [0.5, 0.005]); default: off, one model")
-    model_switch_rate = Param(float, default=0.5, gt=0, le=100, unit="1/s",
-                              doc="Markov switch rate between the motion and still models (with still_motion)")
+    model_switch_rate = Param(float, default=0.005, gt=0, le=100, unit="1/s",
+                              doc="Markov switch rate between the motion and still models (with still_motion); low, "
+                                  "or the reverberation's wander of a static talker reads as motion")
 
     def make_bank(self, dt: float, rng: np.random.Generator) -> KalmanBank:
         alpha, beta = self._floats("motion", 2)
