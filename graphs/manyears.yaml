@@ -31,7 +31,11 @@ blocks:
   # the short tracks on reflections and reverberation tails, more confident with alpha_d 0.15, go sooner.
   # slots 12 (default 8): tentative tracks hold a slot for up to probation_time; at start-up (the noise estimate
   # still converging) or in a burst of reflections, 8 slots can all be taken when a talker starts.
-  track:    {type: track.Kalman, delete_time: 0.35, slots: 12}   # or track.ParticleFilter (docs/blocks/tracking.md)
+  # still_motion: two motion models per track (IMM), the constant-velocity one and a still one that averages a
+  # standing talker's reverberant wander over about a second; moving talkers switch to the first. Measured on
+  # the five scenes it lowers every median error (hard 1.79 -> 1.15 deg, static 0.42 -> 0.23) and keeps every
+  # floor (docs/blocks/tracking.md, IMM).
+  track:    {type: track.Kalman, delete_time: 0.35, slots: 12, still_motion: [0.5, 0.005]}   # or track.ParticleFilter
   sep:      {type: sep.Gss}
   post:     {type: sep.PostFilter}
   sep_wave: {type: dsp.SourceIstft}

@@ -315,7 +315,10 @@ class Kalman(TrackerBlock):
     """Track potential sources with one 6-state Kalman filter per source (as ODAS; same ports as
     ``track.ParticleFilter`` and the same log-domain assignment, creation and deletion)."""
 
-    cost = 3.5  # relative CPU per frame, for flowears.stages
+    @property
+    def cost(self) -> float:
+        """Relative CPU per frame (flowears.stages): the two-model (IMM) mode costs about three times one model."""
+        return 3.5 if self.still_motion is None else 9.0
 
     motion = Param(list, default=[0.5, 0.2], doc="alpha (1/s), beta (1/s) of the velocity model")
     observation_std = Param(float, default=2.0, gt=0, le=90, unit="deg",
