@@ -220,7 +220,7 @@ class Scheduler:
         if threading.active_count() > 1:
             return None  # forking a process that runs other threads can leave the child on a held lock
         costs = {b: float(getattr(self.g.blocks[b], "cost", 1.0)) for b in self.workers}
-        plan = plan_stages(self.workers, self._wiring, costs, self.processes, self._taps)
+        plan = plan_stages(self.workers, self._wiring, costs, self.processes)
         return plan if len(plan.blocks) > 1 else None
 
     def run(self) -> RunResult:

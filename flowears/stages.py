@@ -87,7 +87,7 @@ class StagePlan:
 
 
 def plan_stages(workers: list[str], wiring: dict[str, list[tuple[str, str, str]]], costs: dict[str, float],
-                parts: int, taps: dict[str, tuple[str, str]]) -> StagePlan:
+                parts: int) -> StagePlan:
     """Cut ``workers`` (topological order) into stages; see :class:`StagePlan`."""
     starts = partition([costs[b] for b in workers], parts)
     bounds = starts + [len(workers)]
@@ -142,6 +142,10 @@ class StageProcess:
         ``start(block_id)`` and ``stop(block_id)`` of one block in this process.
     taps : dict of str to (str, str)
         The run's taps; this stage records those produced by its blocks.
+    clock : Clock
+        The run's clock (this process's copy): set from each batch's header before its blocks run.
+    cpu : int, optional
+        The core to pin the stage's process to (:class:`CorePinning`).
     """
 
     def __init__(self, index: int, plan: StagePlan, inbox: Connection, step: Callable, start: Callable,
