@@ -345,16 +345,16 @@ class Scheduler:
         return n, outputs
 
     def _call(self, b: str, outputs: dict[str, dict[str, np.ndarray]], n: int, frame: int,
-              prof: BlockProfile, clock=time.perf_counter) -> None:
+              prof: BlockProfile) -> None:
         """Run block ``b`` on one batch (its inputs from ``outputs``), check and store what it returns."""
         block = self.g.blocks[b]
         args = {port: outputs[src][sport] for port, src, sport in self._wiring[b]}
-        t0 = clock()
+        t0 = time.perf_counter()
         try:
             got = block.process(**args)
         except (BlockError, ValueError, FloatingPointError, OSError) as exc:
             raise RunError(f"block {b!r} ({block.type_name}) failed at frame {frame}: {exc}") from exc
-        prof.seconds += clock() - t0
+        prof.seconds += time.perf_counter() - t0
         prof.calls += 1
         outputs[b] = self._checked_outputs(b, got, n)
 

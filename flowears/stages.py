@@ -234,7 +234,7 @@ class StageProcess:
     def _send_on(self, message: tuple) -> None:
         if self.outbox is not None:
             try:
-                self.outbox.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+                send(self.outbox, message)
             except (BrokenPipeError, OSError):
                 pass
 
