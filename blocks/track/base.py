@@ -54,6 +54,10 @@ class TrackerBlock(Block):
     moving_speed = Param(float, default=25.0, nullable=True, gt=0, unit="deg/s",
                          doc="the allowance above delete_time shrinks to nothing as a track's speed reaches this; "
                              "null: no shrinking")
+    revive_time = Param(float, default=0.0, ge=0, unit="s",
+                        doc="a deleted track can come back, with its id, for this long (0: never)")
+    revive_separation = Param(float, default=10.0, gt=0, le=90, unit="deg",
+                              doc="a new track this close to a deleted one revives it")
     gate = Param(float, default=1e-6, gt=0, lt=1,
                  doc="pairings less likely than this x (false alarm + new source) are pruned")
     assignment = Param(str, default="gated", choices=("gated", "exhaustive"),
@@ -79,7 +83,8 @@ class TrackerBlock(Block):
             delete_time=self.delete_time, delete_time_max=self.delete_time_max,
             establish_time=self.establish_time,
             moving_speed=math.inf if self.moving_speed is None else math.radians(self.moving_speed),
-            gate=self.gate, assignment=self.assignment)
+            gate=self.gate, assignment=self.assignment, revive_time=self.revive_time,
+            revive_separation=math.radians(self.revive_separation))
 
     def interval(self, meta: StreamMeta) -> float:
         """Seconds between two frames: ``update_interval`` or the stream's hop / sample rate."""

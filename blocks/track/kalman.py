@@ -31,6 +31,7 @@ the still model's narrow averaging of the reverberation's wander, a moving one t
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -295,6 +296,27 @@ class KalmanBank:
             self.Pm = np.concatenate([self.Pm, self.P02[:, None]], axis=1)
             self.mu = np.concatenate([self.mu, [[0.5, 0.5]]])
             self._combine()
+
+    def snapshot(self, k: int) -> dict[str, np.ndarray]:
+        """Copies of filter ``k``'s arrays (for :class:`~.tracker.TrackerCore`'s revival)."""
+        out = {"x": self.x[k:k + 1].copy(), "P": self.P[k:k + 1].copy()}
+        if self.imm:
+            out.update(xm=self.xm[:, k:k + 1].copy(), Pm=self.Pm[:, k:k + 1].copy(), mu=self.mu[k:k + 1].copy())
+        return out
+
+    def restore(self, snapshot: dict[str, np.ndarray], frames: int) -> None:
+        """Append a filter of :meth:`snapshot`, predicted over ``frames`` frames without observations."""
+        one = copy.copy(self)
+        for name, value in snapshot.items():
+            setattr(one, name, value.copy())
+        for _ in range(frames):
+            one.predict()
+        self.x = np.concatenate([self.x, one.x])
+        self.P = np.concatenate([self.P, one.P])
+        if self.imm:
+            self.xm = np.concatenate([self.xm, one.xm], axis=1)
+            self.Pm = np.concatenate([self.Pm, one.Pm], axis=1)
+            self.mu = np.concatenate([self.mu, one.mu])
 
     def remove(self, keep: np.ndarray) -> None:
         self.x = self.x[keep]

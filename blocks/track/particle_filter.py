@@ -8,6 +8,7 @@ and :class:`ParticleFilter` is the block (``track.ParticleFilter``).
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -250,6 +251,22 @@ class ParticleBank:
         self.X = np.concatenate([self.X, x], axis=1)
         self.w = np.concatenate([self.w, np.full((1, F), 1.0 / F)])
         self._est = np.concatenate([self._est, direction[None, :] / np.linalg.norm(direction)])
+        self._p = None
+
+    def snapshot(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of filter ``k``'s particles, weights and estimate (for :class:`~.tracker.TrackerCore`'s revival)."""
+        return self.X[:, k:k + 1].copy(), self.w[k:k + 1].copy(), self._est[k:k + 1].copy()
+
+    def restore(self, snapshot: tuple[np.ndarray, np.ndarray, np.ndarray], frames: int) -> None:
+        """Append a filter of :meth:`snapshot`, its particles predicted over ``frames`` frames (eqs 7-10)."""
+        one = copy.copy(self)
+        one.X, one.w, one._est = (np.ascontiguousarray(a) for a in snapshot)
+        for _ in range(frames):
+            one.predict()
+        one._estimate()
+        self.X = np.concatenate([self.X, one.X], axis=1)
+        self.w = np.concatenate([self.w, one.w])
+        self._est = np.concatenate([self._est, one._est])
         self._p = None
 
     def remove(self, keep: np.ndarray) -> None:

@@ -17,6 +17,14 @@ track is deleted after ``delete_time`` seconds without evidence; the allowance g
 ``delete_time_max`` as the track gathers ``establish_time`` seconds of evidence, so that a talker's
 track outlives the pauses between sentences while a short-lived track on a reflection goes quickly.
 Ids start at 1 and are never reused within a run; a track keeps its slot for its whole life.
+
+Revival (``revive_time`` > 0): a confirmed track that is deleted is kept aside, with its filter, for
+``revive_time`` seconds.  A new track that starts within ``revive_separation`` of where such a track
+was last heard (its estimate at its last frame of evidence) starts from its filter instead (predicted
+over the frames it was away, without observations) and, once confirmed, takes back its id and its
+evidence: a talker who pauses longer than the track's allowance keeps one id (and, with the Kalman
+filters, the position averaged over everything said before), and the deleted track did not appear on
+the output while it was away.  A new track that is not confirmed gives the old one back.
 """
 
 from __future__ import annotations
@@ -58,6 +66,10 @@ class FilterBank(Protocol):
     def remove(self, keep: np.ndarray) -> None:
         """Keep only the filters where ``keep`` ``(n,)`` is true."""
 
+    # Optional, for revival (a bank without them never revives a track):
+    #   snapshot(k) -> object: a copy of filter k's state;
+    #   restore(snapshot, frames: int) -> None: append that filter, predicted over ``frames`` frames.
+
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -89,6 +101,33 @@ class TrackerConfig:
     moving_speed: float = math.radians(25.0)
     gate: float = 1e-6
     assignment: str = "gated"
+    revive_time: float = 0.0
+    revive_separation: float = math.radians(10.0)
+
+
+@dataclass
+class Ghost:
+    """A confirmed track that was deleted, kept for revival.
+
+    Attributes
+    ----------
+    id : int
+        Its id.
+    evident : int
+        Frames of evidence it had gathered.
+    frame : int
+        Frame count at its deletion.
+    position : numpy.ndarray
+        ``(3,)`` unit vector, its estimate when it last had evidence (where the talker was last heard).
+    filter : object
+        Its filter's :meth:`FilterBank.snapshot`.
+    """
+
+    id: int
+    evident: int
+    frame: int
+    position: np.ndarray
+    filter: object
 
 
 def frames_for(seconds: float, dt: float) -> int:
@@ -126,6 +165,11 @@ class TrackerCore:
         self.delete_frames = frames_for(config.delete_time, dt)
         self.delete_frames_max = max(self.delete_frames, frames_for(config.delete_time_max, dt))
         self.establish_frames = frames_for(config.establish_time, dt)
+        revivable = callable(getattr(bank, "snapshot", None)) and callable(getattr(bank, "restore", None))
+        self.revive_frames = frames_for(config.revive_time, dt) if config.revive_time > 0 and revivable else 0
+        self._cos_revive = math.cos(config.revive_separation)
+        self.frame = 0                   # frames processed
+        self.ghosts: list[Ghost] = []    # deleted confirmed tracks, oldest first
         self._log_false = math.log(config.p_false) - LOG_4PI
         self._log_new = math.log(config.p_new) - LOG_4PI
         self._cos_sep = math.cos(config.new_min_separation)
@@ -146,6 +190,8 @@ class TrackerCore:
         self.seen: list[int] = []        # frames with P_s >= confirm_level
         self.evident: list[int] = []     # frames of evidence (sum_q P_s(q) P_q >= evidence_level)
         self.quiet: list[int] = []       # consecutive frames without evidence
+        self.revive: list[Ghost | None] = []   # the deleted track a tentative one would revive
+        self.heard: list[np.ndarray | None] = []   # with revival: each track's estimate at its last evidence
         # diagnostics of the last frame
         self.last_p_pair = np.zeros((0, 0))
         self.last_p_h2 = np.zeros(0)
@@ -170,6 +216,9 @@ class TrackerCore:
     def _step(self, frame: list[list[float]], norms: list[float], out: np.ndarray) -> None:
         """One frame: potentials as rows of 5 floats, their direction norms; writes the tracks to ``out``."""
         cfg = self.cfg
+        self.frame += 1
+        if self.ghosts and self.frame - self.ghosts[0].frame > self.revive_frames:
+            self.ghosts = [g for g in self.ghosts if self.frame - g.frame <= self.revive_frames]
         # the usable potentials: rows with a non-finite value or a (near) zero direction are skipped (localizers
         # may pad with them); probabilities are clipped to [1e-12, 1 - 1e-12] so that every logarithm stays finite
         obs_rows, probs = [], []
@@ -243,6 +292,9 @@ class TrackerCore:
         got = [e >= confirm for e in evidence]
         self.evident = evident = [c + g for c, g in zip(self.evident, got)]
         self.quiet = quiet = [0 if g else c + 1 for c, g in zip(self.quiet, got)]
+        if self.revive_frames and any(got):
+            positions = self.bank.positions()
+            self.heard = [positions[k].copy() if g else h for k, (g, h) in enumerate(zip(got, self.heard))]
         # the allowance without evidence grows from delete_time to delete_time_max with the evidence gathered,
         # and back down as the track's speed approaches moving_speed; the speeds are only computed when a
         # deletion depends on them (between the shortest and the longest allowance)
@@ -253,8 +305,14 @@ class TrackerCore:
         for k in range(len(ids)):
             if ids[k] < 0:
                 if seen[k] >= self.confirm_frames:
-                    ids[k] = self.next_id
-                    self.next_id += 1
+                    ghost = self.revive[k]
+                    if ghost is None:
+                        ids[k] = self.next_id
+                        self.next_id += 1
+                    else:                         # the deleted track is back: its id and its evidence
+                        ids[k] = ghost.id
+                        evident[k] += ghost.evident
+                        self.revive[k] = None
                 else:
                     drop.append(age[k] >= self.probation_frames)
                     continue
@@ -275,8 +333,24 @@ class TrackerCore:
             self._keep([not d for d in drop])
 
     def _keep(self, keep: list[bool]) -> None:
+        if self.revive_frames:
+            positions = None
+            for k, kept in enumerate(keep):
+                if kept:
+                    continue
+                if self.ids[k] >= 0:
+                    if positions is None:
+                        positions = self.bank.positions()
+                    heard = self.heard[k]
+                    self.ghosts.append(Ghost(self.ids[k], self.evident[k], self.frame,
+                                             positions[k].copy() if heard is None else heard,
+                                             self.bank.snapshot(k)))
+                elif self.revive[k] is not None:      # not confirmed: the deleted track stays revivable
+                    self.ghosts.append(self.revive[k])
+            self.ghosts.sort(key=lambda g: g.frame)
         self.bank.remove(np.array(keep, bool))
-        for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet"):
+        for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet", "revive",
+                     "heard"):
             setattr(self, name, [v for v, k in zip(getattr(self, name), keep) if k])
 
     def _create(self, obs: np.ndarray, p_h2: np.ndarray) -> None:
@@ -291,7 +365,14 @@ class TrackerCore:
             if existing.shape[0] and np.max(existing @ obs[q]) > self._cos_sep:
                 continue
             free = min(set(range(self.slots)).difference(self.slot))
-            self.bank.spawn(obs[q])
+            ghost = self._ghost_near(obs[q])
+            if ghost is None:
+                self.bank.spawn(obs[q])
+            else:
+                self.ghosts.remove(ghost)
+                self.bank.restore(ghost.filter, self.frame - ghost.frame)
+            self.revive.append(ghost)
+            self.heard.append(None if ghost is None else ghost.position)
             p = float(p_h2[q])
             self.slot.append(free)
             self.ids.append(-1)
@@ -303,6 +384,15 @@ class TrackerCore:
             self.evident.append(1)
             self.quiet.append(0)
             existing = np.concatenate([existing, obs[q][None, :]])
+
+    def _ghost_near(self, direction: np.ndarray) -> Ghost | None:
+        """The deleted track nearest ``direction`` ``(3,)`` within ``revive_separation``, if any."""
+        best, best_cos = None, self._cos_revive
+        for g in self.ghosts:
+            c = float(g.position @ direction)
+            if c > best_cos:
+                best, best_cos = g, c
+        return best
 
     def _output(self, out: np.ndarray) -> None:
         """Write the confirmed tracks to their slots of ``out`` ``(S, 5)`` (empty slots already set)."""

@@ -65,6 +65,12 @@ def test_four_sources(scene):
             worst_onset_latency_s_max=3.2, **NO_FALSE_TRACK)
 
 
+def test_four_sources_keep_their_ids_across_pauses(scene):
+    # track.revive_time 3 s in the graph: a talker whose pause outlasts its track gets its id back. Measured
+    # 1 id switch and worst talker 0.93 (8 switches and 0.85 without revival; docs/manyears.md).
+    require(scene("four_sources"), id_switches_max=3, worst_detection_rate_min=0.9)
+
+
 def test_hard_scene_reverberant_and_noisy(scene):
     # RT60 1 s, 0 dB SNR. ManyEars C: detection 0.68 (3.3 s to first detection); ODAS tracked nothing.
     # What is met: more than either, every talker found within a second, no long false track.

@@ -1,0 +1,121 @@
+"""Revival: a talker whose pause outlasts its track's allowance gets its id back (``revive_time``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from track_scenes import FRAME_DT, all_ids, majority, matched_ids, run, track_error
+
+from flowears.blocks.track import synthetic as sy
+from flowears.blocks.track.kalman import make_kalman_tracker
+from flowears.blocks.track.particle_filter import make_particle_tracker
+from flowears.blocks.track.tracker import TrackerConfig, TrackerCore
+
+
+def particle(**options):
+    return make_particle_tracker(rng=np.random.default_rng(7), **options)
+
+
+def kalman(**options):
+    return make_kalman_tracker(**options)
+
+
+def kalman_imm(**options):
+    return make_kalman_tracker(still=(0.5, 0.005), **options)
+
+
+TRACKERS = [pytest.param(particle, id="particle"), pytest.param(kalman, id="kalman"),
+            pytest.param(kalman_imm, id="kalman-imm")]
+
+
+def _talk_pause_talk(pause_s: float, azimuth: float = 30.0, seed: int = 21) -> tuple[np.ndarray, np.ndarray]:
+    """One still talker: 2 s, a pause of ``pause_s``, 1 s again; truth ``(T, 3)`` and potentials."""
+    talk, pause, again = int(2.0 / FRAME_DT), int(pause_s / FRAME_DT), int(1.0 / FRAME_DT)
+    truth = sy.static(azimuth, talk + pause + again, 10.0)
+    truth[talk:talk + pause] = np.nan
+    return truth, sy.potentials_stream(truth[None], seed=seed)
+
+
+def _ids_before_after(out: np.ndarray, truth: np.ndarray) -> tuple[int, int]:
+    ids = matched_ids(out, truth)
+    talk = int(2.0 / FRAME_DT)
+    return majority(ids[:talk]), majority(ids[-int(0.5 / FRAME_DT):])
+
+
+@pytest.mark.parametrize("make", TRACKERS)
+def test_a_talker_back_after_a_long_pause_gets_its_id_back(make):
+    # the pause (2.5 s) outlasts the longest allowance (delete_time_max 1.5 s), so the track is deleted
+    truth, pot = _talk_pause_talk(2.5)
+    for revive, same in ((0.0, False), (3.0, True)):
+        out = run(make(config=TrackerConfig(revive_time=revive)), pot)
+        before, after = _ids_before_after(out, truth)
+        assert before >= 1 and after >= 1
+        assert (before == after) == same, (revive, before, after)
+        # deleted while away: no track on the output in the middle of the pause
+        middle = int((2.0 + 1.6) / FRAME_DT)
+        assert not (out[middle:middle + 20, :, 0] >= 0).any()
+
+
+@pytest.mark.parametrize("make", TRACKERS)
+def test_no_revival_after_revive_time_or_elsewhere(make):
+    truth, pot = _talk_pause_talk(2.5)
+    out = run(make(config=TrackerConfig(revive_time=0.5)), pot)        # the track was gone for > 0.5 s
+    before, after = _ids_before_after(out, truth)
+    assert before != after
+    # the talker comes back 40 degrees away: a new track, a new id
+    talk = int(2.0 / FRAME_DT)
+    moved = truth.copy()
+    moved[talk:] = sy.static(70.0, len(truth) - talk, 10.0)
+    moved[talk:talk + int(2.5 / FRAME_DT)] = np.nan
+    out = run(make(config=TrackerConfig(revive_time=3.0)), sy.potentials_stream(moved[None], seed=21))
+    before, after = _ids_before_after(out, moved)
+    assert before >= 1 and after >= 1 and before != after
+
+
+@pytest.mark.parametrize("make", TRACKERS[1:])
+def test_a_revived_track_starts_from_its_old_estimate(make):
+    # the old Kalman filter (2 s of averaging) is closer to the talker at the first frames back than a new
+    # one (a particle filter's cloud spreads over the pause: revival gives it back its id only)
+    truth, pot = _talk_pause_talk(2.5, seed=23)
+    back = int(4.5 / FRAME_DT)
+    errors = {}
+    for revive in (0.0, 3.0):
+        out = run(make(config=TrackerConfig(revive_time=revive)), pot)
+        _, after = _ids_before_after(out, truth)
+        err = track_error(out, truth, after)[back:back + int(0.3 / FRAME_DT)]
+        errors[revive] = float(np.nanmean(err))
+    assert errors[3.0] < errors[0.0], errors
+
+
+def test_two_talkers_each_get_their_own_id_back():
+    talk, pause, again = int(2.0 / FRAME_DT), int(2.5 / FRAME_DT), int(1.0 / FRAME_DT)
+    a = sy.static(30.0, talk + pause + again, 10.0)
+    b = sy.static(-60.0, talk + pause + again, 0.0)
+    a[talk:talk + pause] = np.nan
+    b[talk:talk + pause] = np.nan
+    pot = sy.potentials_stream(np.stack([a, b]), seed=25)
+    out = run(kalman_imm(config=TrackerConfig(revive_time=3.0)), pot)
+    for truth in (a, b):
+        before, after = _ids_before_after(out, truth)
+        assert before >= 1 and before == after
+    assert len(all_ids(out)) <= 3
+
+
+class _PlainBank:
+    """A user's filter bank without snapshot/restore: revival is off, the tracker still runs."""
+
+    def __init__(self):
+        self.inner = make_kalman_tracker().bank
+
+    def __getattr__(self, name):
+        if name in ("snapshot", "restore"):
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+
+def test_a_bank_without_snapshots_never_revives():
+    truth, pot = _talk_pause_talk(2.5)
+    core = TrackerCore(_PlainBank(), TrackerConfig(revive_time=3.0), 8, FRAME_DT)
+    assert core.revive_frames == 0
+    before, after = _ids_before_after(run(core, pot), truth)
+    assert before >= 1 and after >= 1 and before != after
