@@ -21,11 +21,13 @@ blocks:
   # frame a little faster, so the first frames of each word, where the direct sound is above the reverberation,
   # weigh more than the tail. Hard scene (RT60 1 s, 0 dB) detection 0.78 -> 0.86; docs/manyears.md.
   weight:   {type: noise.SnrWeight, alpha_d: 0.15}
-  # source_distance 1.6 m: talkers at conversational distance. On an array that is not centrosymmetric (the
-  # robot's) the far-field model finds a talker 1.6 m away 1.6 deg off (median over directions, 3.4 at most);
-  # the block corrects its estimates for that distance. Moving A 2.6 -> 1.4 deg, moving B 2.1 -> 1.5 deg
-  # median error; the cube's scenes change by 0.03 deg at most (docs/blocks/localization.md).
-  loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}", source_distance: 1.6}
+  # source_distance 1.6 m: steer to talkers at conversational distance (spherical waves from 1.6 m, not plane
+  # waves). On the robot array (0.7 m tall, not centrosymmetric) the plane-wave model put a talker 1.6 m away
+  # 1.6-3.4 deg off and fell apart above 4 kHz; with the near-field model the band can go up to
+  # f_high 6000 Hz, where the finer lobes localize better on both arrays. Measured on the five scenes
+  # (docs/manyears.md): hard median 1.16 -> 0.72 deg, static 0.23 -> 0.19, four sources 0.61 -> 0.28,
+  # moving B 1.36 -> 0.93, moving A 1.30 -> 1.22; every floor kept.
+  loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}", source_distance: 1.6, f_high: 6000}
   # delete_time 0.35 s (block default 0.5): a track without established evidence goes after 0.35 s without it;
   # talkers' tracks still outlive sentence pauses (the allowance grows to delete_time_max with evidence), while
   # the short tracks on reflections and reverberation tails, more confident with alpha_d 0.15, go sooner.

@@ -97,6 +97,11 @@ class SrpTables:
         ``(Gc, C, P)``: ``fine_index`` and ``fine_frac`` of each coarse cell's members.
     pair_columns : numpy.ndarray
         ``(3, P, 1)``: the components of ``pair_vectors``, each contiguous.
+    distance : float or None
+        Near-field steering: the sources' distance from the microphones' centroid divided by the speed of
+        sound, s; ``None``: plane waves.
+    centre : numpy.ndarray or None
+        ``(3,)`` the microphones' centroid divided by the speed of sound, s.
     """
 
     bins: np.ndarray
@@ -120,14 +125,38 @@ class SrpTables:
     cell_index: np.ndarray | None = None
     cell_frac: np.ndarray | None = None
     pair_columns: np.ndarray | None = None
+    distance: float | None = None
+    centre: np.ndarray | None = None
 
     @property
     def mics(self) -> int:
         return int(self.positions.shape[0])
 
     def pair_delays(self, u: np.ndarray) -> np.ndarray:
-        """``(..., P)`` delay ``tau_i - tau_j`` in seconds of a plane wave from unit vectors ``u``."""
-        return dot3(u, self.pair_vectors)
+        """``(..., P)`` delay ``tau_i - tau_j`` in seconds of a source in directions ``u`` ``(..., 3)``.
+
+        A plane wave, or with ``distance`` a spherical wave from ``distance`` (times c) away from the centroid.
+        """
+        if self.distance is None:
+            return dot3(u, self.pair_vectors)
+        d = self.mic_distances(u)
+        return d[..., self.pairs[:, 0]] - d[..., self.pairs[:, 1]]
+
+    def mic_distances(self, u: np.ndarray) -> np.ndarray:
+        """``(..., M)`` travel time in seconds from the near-field source in directions ``u`` to each microphone."""
+        src = self.centre + self.distance * np.asarray(u)
+        diff = src[..., None, :] - self.positions
+        return np.sqrt(np.add.reduce(diff * diff, axis=-1))
+
+    def mic_advances(self, u: np.ndarray) -> np.ndarray:
+        """``(..., M)`` each microphone's phase advance over time, s: ``X_m = S exp(j w a_m)`` for a source at ``u``.
+
+        ``u . p_m / c`` for a plane wave, minus the travel time for a near-field source (a common delay
+        cancels in every use: pair differences and projections).
+        """
+        if self.distance is None:
+            return dot3(u, self.positions)
+        return -self.mic_distances(u)
 
 
 def band_bins(sample_rate: float, frame_length: int, f_low: float, f_high: float) -> np.ndarray:
@@ -149,7 +178,7 @@ def band_bins(sample_rate: float, frame_length: int, f_low: float, f_high: float
 def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_low: float = 100.0,
                 f_high: float = 4000.0, level: int = 4, coarse_level: int = 2, oversample: float = 6.0,
                 speed_of_sound: float = SPEED_OF_SOUND, position_sigma: float = 0.0,
-                speed_sigma: float = 0.0) -> SrpTables:
+                speed_sigma: float = 0.0, source_distance: float | None = None) -> SrpTables:
     """Precompute everything a search needs.
 
     Parameters
@@ -175,6 +204,9 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
         either is set, each pair's correlation is replaced by its running maximum over two standard
         deviations of the pair's delay on each side (ODAS's max filter): robust to a geometry known
         only that well, at the cost of sub-grid accuracy (the filter flattens each peak).  Default: off.
+    source_distance : float, optional
+        Metres from the microphones' centroid: the grid, the refinement and the removal of found sources use
+        the delays of a spherical wave from that distance (near-field steering); default: plane waves.
     """
     pos = np.asarray(positions, dtype=np.float64)
     m = pos.shape[0]
@@ -201,7 +233,15 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
 
     hier = hierarchy(level, min(coarse_level, level))
     d = scaled[pairs[:, 1]] - scaled[pairs[:, 0]]
-    fine_lags = (dot3(hier.fine.points, d) - lag0) / lag_step         # (G, P) in lag steps
+    near = None if source_distance is None else float(source_distance) / speed_of_sound
+    centre = scaled.mean(axis=0)
+    if near is None:
+        fine_delays = dot3(hier.fine.points, d)
+    else:
+        probe = SrpTables(bins, omega, pairs, scaled, 0.0, 1.0, 0, np.zeros((0, 0)), hier, *(None,) * 5,
+                          distance=near, centre=centre)
+        fine_delays = probe.pair_delays(hier.fine.points)
+    fine_lags = (fine_delays - lag0) / lag_step                        # (G, P) in lag steps
     i0 = np.clip(np.floor(fine_lags).astype(np.int64), 0, lags - 2)
     fine_index = i0 + np.arange(p) * lags
     fine_frac = (fine_lags - i0).astype(np.float32)
@@ -234,7 +274,7 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
     return SrpTables(bins, omega, pairs, scaled, float(lag0), float(lag_step), lags, transform, hier,
                      fine_index, fine_frac, coarse_a, coarse_b, levels, filt, d, np.arange(p) * lags,
                      coarse_windows, fine_index[hier.members], fine_frac[hier.members],
-                     np.ascontiguousarray(d.T)[:, :, None])
+                     np.ascontiguousarray(d.T)[:, :, None], near, centre)
 
 
 # --------------------------------------------------------------------------------------------- stages
@@ -559,6 +599,8 @@ def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.nda
     t, p, l = r.shape
     if base is None:
         base = _pair_frame_offsets(tables, t, l)
+    if tables.distance is not None:
+        return _near_energy_derivatives(r, u, e1, e2, tables, base)
     # pair-major (P, T) arrays: long contiguous loops, and sums over pairs as whole-array operations
     # (pair_sum).  Every value is the same float64 operations in the same order as the textbook
     # expressions in the comments, so the same bits; several are computed at once on stacked arrays.
@@ -621,6 +663,9 @@ def _energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.nda
 def _energy_at(r: np.ndarray, u: np.ndarray, tables: SrpTables, base: np.ndarray) -> np.ndarray:
     """``(T,)`` float64: the energy of :func:`_energy_derivatives` alone (the same bits, a third of the work)."""
     l = r.shape[2]
+    if tables.distance is not None:
+        x = (tables.pair_delays(u).T - tables.lag0) / tables.lag_step
+        return pair_sum(_catmull_rom(r, x, base, tables.lag_step, derivatives=False)[0])
     vec = u.T.copy()[:, None, :]                                               # (3 comp, 1, T)
     cols = tables.pair_columns
     tau = vec[0] * cols[0]
@@ -652,6 +697,56 @@ def _energy_at(r: np.ndarray, u: np.ndarray, tables: SrpTables, base: np.ndarray
     val *= f
     val += v0
     return np.ascontiguousarray(val.T).sum(axis=-1)             # few rows: numpy's own sum is quicker
+
+
+def _catmull_rom(r: np.ndarray, x: np.ndarray, base: np.ndarray, step: float,
+                 derivatives: bool = True) -> tuple[np.ndarray, ...]:
+    """Catmull-Rom interpolation of the correlations ``r`` ``(T, P, L)`` at lag positions ``x`` ``(P, T)``.
+
+    Returns the values ``(P, T)`` float64, and with ``derivatives`` their first and second derivatives with
+    respect to the delay (per second and per second squared; ``step`` is the lag step in seconds).
+    """
+    l = r.shape[2]
+    lo = np.clip(np.floor(x), 1.0, l - 3.0)
+    f = x - lo
+    v = r.reshape(-1).take(lo.astype(np.int64) + base + _CUBIC_TAPS).astype(np.float64)   # lags i - 1 ... i + 2
+    vm, v0, v1, v2 = v
+    c1 = 0.5 * (v1 - vm)
+    c2 = vm - 2.5 * v0 + 2.0 * v1 - 0.5 * v2
+    c3 = 0.5 * (v2 - vm) + 1.5 * (v0 - v1)
+    value = v0 + f * (c1 + f * (c2 + f * c3))
+    if not derivatives:
+        return (value,)
+    return value, (c1 + f * (2.0 * c2 + 3.0 * f * c3)) / step, (2.0 * c2 + 6.0 * f * c3) / step ** 2
+
+
+def _near_energy_derivatives(r: np.ndarray, u: np.ndarray, e1: np.ndarray, e2: np.ndarray, tables: SrpTables,
+                             base: np.ndarray) -> np.ndarray:
+    """:func:`_energy_derivatives` for near-field steering (a spherical wave from ``tables.distance``).
+
+    With ``s = centre + rho u(x)`` on the tangent-plane curve ``u(x) = (u + x1 e1 + x2 e2) / |.|``, each
+    microphone's travel time ``D = |s - p|`` has, with ``n = (s - p) / D``, the derivatives
+    ``D_a = rho n . e_a`` and ``D_ab = rho^2 (delta_ab - (n . e_a)(n . e_b)) / D - delta_ab rho n . u``;
+    a pair's delay is the difference of its microphones'.  Energy, gradient and Hessian then follow as
+    ``sum R``, ``sum R' tau_a`` and ``sum (R'' tau_a tau_b + R' tau_ab)``.
+    """
+    rho = tables.distance
+    src = tables.centre + rho * u                                          # (T, 3)
+    diff = src[None, :, :] - tables.positions[:, None, :]                   # (M, T, 3)
+    dist = np.sqrt(np.add.reduce(diff * diff, axis=-1))                    # (M, T)
+    n = diff / dist[..., None]
+    a = np.add.reduce(n * e1, axis=-1)
+    b = np.add.reduce(n * e2, axis=-1)
+    w = np.add.reduce(n * u, axis=-1)
+    rho2 = rho * rho / dist
+    mic = np.stack([dist, rho * a, rho * b, rho2 * (1.0 - a * a) - rho * w, -rho2 * a * b,
+                    rho2 * (1.0 - b * b) - rho * w])                       # (6, M, T)
+    i, j = tables.pairs[:, 0], tables.pairs[:, 1]
+    tau, t1, t2, t11, t12, t22 = mic[:, i] - mic[:, j]                     # each (P, T)
+    value, d1, d2 = _catmull_rom(r, (tau - tables.lag0) / tables.lag_step, base, tables.lag_step)
+    terms = np.stack([value, d1 * t1, d1 * t2, d2 * t1 * t1 + d1 * t11, d2 * t1 * t2 + d1 * t12,
+                      d2 * t2 * t2 + d1 * t22], axis=1)                    # (P, 6, T)
+    return pair_sum(terms, overwrite=True)
 
 
 def _pair_frame_offsets(tables: SrpTables, t: int, lags: int) -> np.ndarray:
@@ -803,7 +898,7 @@ def project_out(y: tuple[np.ndarray, np.ndarray], u: np.ndarray,
     yr, yi = y
     m_count = tables.mics
     # mic m hears a plane wave from u at tau_m = -u . p_m / c: X_m = S exp(-j w tau_m) = S exp(j ph)
-    ph = (dot3(u, tables.positions).T[:, :, None] * tables.omega[None, None, :]).astype(np.float32)
+    ph = (tables.mic_advances(u).T[:, :, None] * tables.omega[None, None, :]).astype(np.float32)
     c, s = np.cos(ph), np.sin(ph)                                          # (M, T, Kb)
     br = np.zeros(yr.shape[1:], dtype=np.float32)                         # beta = sum_m conj(a_m) y_m / M
     bi = np.zeros(yr.shape[1:], dtype=np.float32)
@@ -859,7 +954,7 @@ def remove_source(cross: np.ndarray, u: np.ndarray, energy: np.ndarray, tables: 
     mean_mag, total = weight_mean
     m_count = tables.mics
     # microphone phases w u.p/c; a pair's is the difference, so only M (not P) sines and cosines are needed
-    ph = (dot3(u, tables.positions).T[:, :, None] * tables.omega[None, None, :]).astype(np.float32)
+    ph = (tables.mic_advances(u).T[:, :, None] * tables.omega[None, None, :]).astype(np.float32)
     cm, sm = np.cos(ph), np.sin(ph)                                     # (M, T, Kb)
     c = np.empty_like(cr)                                               # cos(w tau_ij), tau_ij = u.(p_j - p_i)/c
     s = np.empty_like(cr)                                               # sin(w tau_ij)
@@ -1022,91 +1117,6 @@ def reestimate_directions(cross: np.ndarray, found: np.ndarray, tables: SrpTable
         found[:, q, :3] = u
 
 
-NEAR_FIELD_LEVEL = 3   # icosphere of the near-field table: 642 points, 0.2 s of CPU at start
-NEAR_FIELD_NEIGHBOURS = 3
-
-
-@dataclass(frozen=True, eq=False)
-class NearFieldCorrection:
-    """Far-field estimates of sources at a known distance, and the offsets back to their true directions.
-
-    Attributes
-    ----------
-    estimates : numpy.ndarray
-        ``(G, 3)`` where :func:`srp_phat` finds a noise-free spherical wave from each point of an icosphere
-        at the distance (from the microphones' centroid).
-    offsets : numpy.ndarray
-        ``(G, 3)`` each point minus its estimate.
-    """
-
-    estimates: np.ndarray
-    offsets: np.ndarray
-
-    def apply(self, potentials: np.ndarray) -> np.ndarray:
-        """``(T, Q, 5)`` potentials with each direction moved by the offset at its estimate (a copy).
-
-        The offset is interpolated between the table's nearest estimates (inverse-angle weights).
-        """
-        out = potentials.copy()
-        u = out[..., :3].reshape(-1, 3).astype(np.float64)
-        if u.shape[0] == 0:
-            return out
-        cos = dot3(u, self.estimates)                                   # the same bits whatever the batch
-        k = min(NEAR_FIELD_NEIGHBOURS, cos.shape[1])
-        idx = np.argpartition(-cos, k - 1, axis=1)[:, :k]
-        angle = np.arccos(np.clip(np.take_along_axis(cos, idx, axis=1), -1.0, 1.0))
-        w = 1.0 / (angle + 1e-6)
-        w /= np.add.reduce(w, axis=1, keepdims=True)
-        v = u + np.add.reduce(self.offsets[idx] * w[:, :, None], axis=1)
-        v /= np.sqrt(np.add.reduce(v * v, axis=1, keepdims=True))
-        out[..., :3] = v.reshape(out.shape[:-1] + (3,)).astype(np.float32)
-        return out
-
-
-def near_field_correction(tables: SrpTables, sample_rate: float, frame_length: int, distance: float,
-                          speed_of_sound: float = SPEED_OF_SOUND, level: int = NEAR_FIELD_LEVEL,
-                          normal: np.ndarray | None = None) -> NearFieldCorrection:
-    """Tabulate the bias of the far-field model for sources ``distance`` metres from the microphones' centroid.
-
-    The pair delays of a source at finite distance are not those of a plane wave.  On a centrosymmetric array
-    (the cube) the difference is the same on a pair and its mirror image and leaves the maximum in place
-    (0.11 degrees median at 1.6 m, the refinement's own residue); on others it shifts it (the robot array:
-    1.6 degrees median, 3.4 at most, at 1.6 m).  The spherical wave from each point of an icosphere of
-    ``level`` is localized by :func:`srp_phat` itself (plain PHAT, one frame each, so the band, grid and
-    refinement are those of the search), which gives the table.  Interpolated between 3 neighbours, the
-    642 points of level 3 give the offsets of the 2562 of level 4 within 0.08 degrees (median).
-
-    Parameters
-    ----------
-    tables : SrpTables
-        From :func:`make_tables`.
-    sample_rate, frame_length : float, int
-        Hz, FFT size N.
-    distance : float
-        Metres from the microphones' centroid.
-    speed_of_sound : float
-        m/s, as in the tables.
-    level : int
-        Icosphere subdivisions of the table.
-    normal : numpy.ndarray, optional
-        A planar array's listening side (:func:`~.planar.planar_normal`): the table holds the points on that
-        side and their estimates folded to it, for potentials that are folded before the correction.
-    """
-    pos = tables.positions                                              # s (positions / c)
-    centre = pos.mean(axis=0)
-    points = icosphere(level).points
-    if normal is not None:
-        points = points[points @ normal >= 0]
-    omega = 2 * np.pi * np.arange(frame_length // 2 + 1) * sample_rate / frame_length
-    estimates = np.empty_like(points)
-    for a in range(0, points.shape[0], 256):
-        src = centre + (distance / speed_of_sound) * points[a:a + 256]
-        delay = np.sqrt(np.add.reduce((src[:, None, :] - pos[None]) ** 2, axis=2))     # (n, M) s
-        x = np.exp(-1j * omega[None, None, :] * delay[:, :, None]).astype(np.complex64)
-        estimates[a:a + 256] = fold_to_side(srp_phat(x, None, tables, count=1), normal)[:, 0, :3]
-    return NearFieldCorrection(estimates, points - estimates)
-
-
 def stream_array(block: Block, meta: StreamMeta) -> MicArray:
     """The block's ``array`` parameter, else the stream's; a :class:`BlockError` if neither is known."""
     arr = block.array if block.array is not None else meta.array
@@ -1181,9 +1191,8 @@ class SrpPhat(Block):
                            "0: off. Removes the pull of a simultaneous talker (removal 'clean' only)")
     reestimate_sources = Param(int, default=2, ge=1, le=16, doc="how many of the first sources are re-estimated")
     source_distance = Param(float, default=None, nullable=True, gt=0, unit="m",
-                            doc="distance of the sources from the microphones' centroid, to correct the "
-                                "far-field model's bias for near sources (arrays that are not centrosymmetric); "
-                                "null: off")
+                            doc="steer to spherical waves from this distance from the microphones' centroid "
+                                "(near-field model: the search, refinement and removal); null: plane waves")
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
@@ -1197,7 +1206,8 @@ class SrpPhat(Block):
         try:
             self._tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.f_low,
                                        self.f_high, self.level, self.coarse_level, self.oversample,
-                                       self.speed_of_sound, self.position_sigma, self.speed_sigma)
+                                       self.speed_of_sound, self.position_sigma, self.speed_sigma,
+                                       self.source_distance)
         except ValueError as exc:
             raise BlockError(f"{self.type_name}: {exc}") from None
         self._later = tuple(float(v) for v in self.probabilities)
@@ -1209,21 +1219,15 @@ class SrpPhat(Block):
         if alpha and self.removal == "projection":
             raise BlockError(f"{self.type_name}: removal 'projection' works on single frames: set smoothing to 0")
         self._smoother = CrossSpectrumSmoother(self._tables.pairs.shape[0], self._tables.bins.size, alpha)
-        self._near = (None if self.source_distance is None else
-                      near_field_correction(self._tables, meta.sample_rate, meta.frame_length,
-                                            self.source_distance, self.speed_of_sound, normal=self._normal))
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
         out = srp_phat(spectra, weights, self._tables, self.count, self.e_t, self.candidates, self.max_cells,
                        self.method == "exhaustive", self.refine, self._later, self._smoother, self.removal,
                        self.reestimate, self.reestimate_sources)
         out = fold_to_side(out, self._normal)
-        if self._near is not None:
-            out = self._near.apply(out)
         return {"potentials": out}
 
 
 __all__ = ["SrpPhat", "SrpTables", "make_tables", "band_bins", "weighted_phat", "cross_spectra", "correlations",
            "cross_correlations", "CrossSpectrumSmoother", "search", "remove_source", "mean_weights", "project_out",
-           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions",
-           "NearFieldCorrection", "near_field_correction"]
+           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions"]

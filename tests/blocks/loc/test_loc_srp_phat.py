@@ -326,9 +326,9 @@ def _spherical_wave(pos: np.ndarray, source: np.ndarray, frames: int, rng: np.ra
     return s * np.exp(-1j * w[None, None, :] * delay[None, :, None])
 
 
-def test_near_field_correction_removes_the_far_field_models_bias_on_the_robot_array():
+def test_near_field_steering_finds_a_near_talker_on_the_robot_array():
     # moving scene A's talker, 1.64 m from the robot array's centroid: the far-field model finds it 2.5 degrees
-    # away (az 45.9, el 23.6 for 43.7, 22.4); the correction for a 1.6 m distance brings it within 0.3
+    # away (az 45.9, el 23.6 for 43.7, 22.4); steering to spherical waves from 1.6 m finds it within 0.3
     rng = np.random.default_rng(2)
     arr = MicArray.from_param("manyears_robot8")
     truth = _direction(43.66, 22.42)
@@ -339,18 +339,85 @@ def test_near_field_correction_removes_the_far_field_models_bias_on_the_robot_ar
     near = run_block(SrpPhat(count=2, smoothing=0.0, source_distance=1.6), {"spectra": x}, meta)["potentials"]
     assert np.all(angle_deg(far[:, 0, :3], truth) > 2.0)
     assert np.all(angle_deg(near[:, 0, :3], truth) < 0.3), angle_deg(near[:, 0, :3], truth)
-    np.testing.assert_array_equal(near[..., 3:], far[..., 3:])
+    assert np.all(near[:, 0, 3] > far[:, 0, 3])          # the matched model collects more of the coherence
     for batch in (1, 5):
         part = run_block(SrpPhat(count=2, smoothing=0.0, source_distance=1.6), {"spectra": x}, meta,
                          batch=batch)["potentials"]
         np.testing.assert_array_equal(part, near)
 
 
-def test_near_field_correction_is_small_on_the_centrosymmetric_cube():
+@pytest.mark.parametrize("f_high", [4000.0, 8000.0])
+def test_near_field_steering_keeps_the_high_band_usable_on_a_large_array(f_high):
+    # the robot array spans 0.7 m: at 1.6 m the plane-wave model's delays are off by a good part of a period
+    # above 4 kHz, so the far-field search wanders (median 3.6 deg at 8 kHz); the near-field one does not
+    pos = positions("manyears_robot8")
+    rng = np.random.default_rng(3)
+    u = random_directions(150, rng)
+    delay = np.linalg.norm(pos.mean(axis=0) + 1.6 * u[:, None, :] - pos[None], axis=2) / C
+    w = 2 * np.pi * np.arange(513) * 48000 / 1024
+    x = np.exp(-1j * w[None, None, :] * delay[:, :, None]).astype(np.complex64)
+    err = {}
+    for distance in (None, 1.6):
+        tables = sp.make_tables(pos, 48000, 1024, f_high=f_high, source_distance=distance)
+        err[distance] = angle_deg(sp.srp_phat(x, None, tables, count=1)[:, 0, :3], u)
+    assert np.median(err[1.6]) < 0.05 and np.percentile(err[1.6], 95) < 0.5, np.percentile(err[1.6], [50, 95])
+    assert np.median(err[None]) > 1.0
+
+
+def test_near_field_refinement_derivatives_match_finite_differences():
+    rng = np.random.default_rng(15)
+    pos = positions("manyears_robot8")
+    tables = sp.make_tables(pos, 48000, 1024, source_distance=1.6)
+    # a smooth correlation map: low-pass random correlations
+    n = 30
+    raw = rng.standard_normal((n, len(tables.pairs), tables.lags))
+    kernel = np.exp(-0.5 * (np.arange(-12, 13) / 4.0) ** 2)
+    r = np.apply_along_axis(lambda v: np.convolve(v, kernel, "same"), 2, raw).astype(np.float32)
+    u = random_directions(n, rng)
+    e1, e2 = sp_grid.tangent_basis(u)
+    base = sp._pair_frame_offsets(tables, n, tables.lags)
+    val, g1, g2, h11, h12, h22 = sp._energy_derivatives(r, u, e1, e2, tables, base)
+    np.testing.assert_allclose(val, sp._energy_at(r, u, tables, base), rtol=1e-12)
+
+    def energy(x1, x2):
+        v = u + x1 * e1 + x2 * e2
+        return sp._energy_at(r, v / np.linalg.norm(v, axis=1, keepdims=True), tables, base)
+
+    h = 1e-4
+    fd = {"g1": (energy(h, 0) - energy(-h, 0)) / (2 * h), "g2": (energy(0, h) - energy(0, -h)) / (2 * h),
+          "h11": (energy(h, 0) - 2 * val + energy(-h, 0)) / h ** 2,
+          "h22": (energy(0, h) - 2 * val + energy(0, -h)) / h ** 2,
+          "h12": (energy(h, h) - energy(h, -h) - energy(-h, h) + energy(-h, -h)) / (4 * h * h)}
+    got = {"g1": g1, "g2": g2, "h11": h11, "h22": h22, "h12": h12}
+    for name, want in fd.items():
+        # the interpolation is piecewise cubic: a step that crosses a lag has another second derivative, so a
+        # few second differences may be off; the rest agree to the rounding of the differences
+        close = np.isclose(got[name], want, rtol=1e-3, atol=1e-3 * np.abs(want).max())
+        assert close.mean() >= (1.0 if name.startswith("g") else 0.85), (name, got[name][~close], want[~close])
+
+
+def test_near_field_removal_lets_the_second_talker_be_found():
+    # two talkers 1.6 m from the robot array; after the first is found and removed (CLEAN, with the
+    # near-field steering vectors) the second search finds the other one, not what is left of the first
+    rng = np.random.default_rng(4)
+    arr = MicArray.from_param("manyears_robot8")
+    centre = arr.positions.mean(axis=0)
+    a, b = _direction(40.0, 15.0), _direction(-70.0, 5.0)
+    x = (_spherical_wave(arr.positions, centre + 1.6 * a, 10, rng)
+         + 0.7 * _spherical_wave(arr.positions, centre + 1.6 * b, 10, rng)
+         + sensor_noise((10, 8, 513), 30, rng)).astype(np.complex64)
+    meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=arr)
+    out = run_block(SrpPhat(count=2, smoothing=0.0, source_distance=1.6), {"spectra": x}, meta)["potentials"]
+    found = [min(angle_deg(out[:, q, :3], a).max(), angle_deg(out[:, q, :3], b).max()) for q in range(2)]
+    assert max(found) < 1.5, found
+    assert np.all(np.minimum(angle_deg(out[:, 0, :3], a), angle_deg(out[:, 0, :3], b)) < 1.5)
+    assert np.all(angle_deg(out[:, 0, :3], out[:, 1, :3]) > 60)
+
+
+def test_far_away_near_field_steering_is_the_plane_wave_model():
     pos = positions("cube8")
-    tables = sp.make_tables(pos, 48000, 1024)
-    corr = sp.near_field_correction(tables, 48000, 1024, 1.6)
-    shift = np.degrees(np.linalg.norm(corr.offsets, axis=1))
-    assert np.median(shift) < 0.2 and shift.max() < 0.4, (np.median(shift), shift.max())
-    robot = sp.near_field_correction(sp.make_tables(positions("manyears_robot8"), 48000, 1024), 48000, 1024, 1.6)
-    assert np.median(np.degrees(np.linalg.norm(robot.offsets, axis=1))) > 1.0
+    u = random_directions(50, np.random.default_rng(5))
+    plane = sp.make_tables(pos, 48000, 1024)
+    far = sp.make_tables(pos, 48000, 1024, source_distance=1e6)
+    np.testing.assert_allclose(far.pair_delays(u), plane.pair_delays(u), atol=1e-10)
+    np.testing.assert_array_equal(far.fine_index, plane.fine_index)
