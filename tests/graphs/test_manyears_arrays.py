@@ -55,8 +55,9 @@ def test_four_microphones_at_16_khz_with_512_point_frames(tmp_path):
     require(m, loc_error_median_deg_max=10.0)
 
 
-@pytest.mark.xfail(strict=False, reason="measured: detection 0.31 within 10 deg, median error 7.1 deg "
-                                        "(elevation), false tracks up to 3 s, on the 4-mic board at 16 kHz")
+@pytest.mark.xfail(strict=False, reason="measured: detection 0.44 within 10 deg, median error 8.5 deg "
+                                        "(elevation, 7.9 deg low), longest false track 0.7 s, on the 4-mic "
+                                        "board at 16 kHz")
 def test_four_microphones_track_as_well_as_the_cube(tmp_path):
     require(_four_mic(tmp_path), detection_rate_min=0.8, loc_error_median_deg_max=5.0,
             longest_false_track_s_max=1.0)

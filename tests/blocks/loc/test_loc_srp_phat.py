@@ -421,3 +421,11 @@ def test_far_away_near_field_steering_is_the_plane_wave_model():
     far = sp.make_tables(pos, 48000, 1024, source_distance=1e6)
     np.testing.assert_allclose(far.pair_delays(u), plane.pair_delays(u), atol=1e-10)
     np.testing.assert_array_equal(far.fine_index, plane.fine_index)
+
+
+def test_a_source_distance_inside_the_array_is_refused_with_the_reason():
+    arr = MicArray.from_param("manyears_robot8")
+    meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=arr)
+    x = np.ones((1, 8, 513), np.complex64)
+    with pytest.raises(BlockError, match="source_distance 0.3 m puts the sources inside the array"):
+        run_block(SrpPhat(source_distance=0.3), {"spectra": x}, meta)
