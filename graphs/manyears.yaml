@@ -39,7 +39,7 @@ blocks:
   # floor (docs/blocks/tracking.md, IMM).
   # revive_time 3 s: a talker whose pause outlasts the track's allowance gets its id (and, with the IMM, its
   # averaged position) back when heard again within 10 deg (docs/blocks/tracking.md, revival). Four sources:
-  # detection 0.93 -> 0.96 (worst talker 0.85 -> 0.93), id switches 8 -> 1; the other scenes barely move.
+  # detection 0.91 -> 0.93 (worst talker 0.76 -> 0.85), id switches 7 -> 0; the other scenes barely move.
   track:    {type: track.Kalman, delete_time: 0.35, slots: 12, still_motion: [0.5, 0.005], revive_time: 3.0}   # or track.ParticleFilter
   sep:      {type: sep.Gss}
   post:     {type: sep.PostFilter}
