@@ -71,7 +71,7 @@ def run(graph: str | Path | CheckedGraph, args: dict[str, Any] | None = None,
         Stop after this many frames.
     processes : int, optional
         Pipeline stages for file inputs, one process each (results do not depend on it); default one
-        per core, at most 4.  Live runs always use one.
+        per core, at most 4.  Live runs use one unless it is given.
     """
     checked = graph if isinstance(graph, CheckedGraph) else load(graph, args, sets)
     out = Path(output_dir)

@@ -212,7 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, default=64, help="frames per block call for files (default 64)")
     p.add_argument("--processes", type=int, metavar="N",
                    help="pipeline stages for file inputs, one process each; results do not depend on it "
-                        "(default: one per core, at most 4; live runs use one)")
+                        "(default: one per core, at most 4; live runs use one unless given)")
     p.add_argument("--profile", action="store_true", help="print time per block and the real-time factor")
     p.add_argument("--seconds", type=float, help="stop after this many seconds of input")
     p.add_argument("--record", metavar="FILE", help="save the raw sound-card input to FILE while running")

@@ -63,20 +63,24 @@ class Progress:
 class LiveMonitor:
     """The real-time report of a live run: processing time per hop against the hop's duration.
 
-    The scheduler calls :meth:`hop_done` after every batch; every ``every`` seconds a
-    line goes to ``stream`` with the real-time factor (whole run), the median and 99th
-    percentile of the per-hop processing time (last minute), the latency and the sound
-    cards' overflow and underflow counts.
-    When processing takes longer than the hop, it says so.
+    The scheduler calls :meth:`hop_done` after every batch, once per pipeline stage when the graph runs in
+    several processes; every ``every`` seconds a line goes to ``stream`` with the real-time factor (whole
+    run), the median and 99th percentile of the per-hop processing time (last minute), the latency and the
+    sound cards' overflow and underflow counts.  With stages, each must keep up with the hop on its own:
+    the figures are those of the busiest stage, and the latency adds up the stages'.  When processing
+    takes longer than the hop, it says so.
     """
 
-    def __init__(self, stream: IO[str], hop: int, sample_rate: float | None, every: float) -> None:
+    def __init__(self, stream: IO[str], hop: int, sample_rate: float | None, every: float,
+                 stages: int = 1, hint: str = "") -> None:
         self.stream, self.hop, self.rate, self.every = stream, hop, sample_rate or 1.0, every
         self.hop_seconds = hop / self.rate
+        self.hint = hint  # appended to the falling-behind warning (what the user could do)
         # Percentiles over the last minute of hops (a run may last hours); totals over the whole run.
-        self.proc: deque[float] = deque(maxlen=max(1, int(60.0 / self.hop_seconds)))
-        self.proc_total = 0.0
-        self.over_budget = 0
+        keep = max(1, int(60.0 / self.hop_seconds))
+        self.procs: list[deque[float]] = [deque(maxlen=keep) for _ in range(max(1, stages))]
+        self.totals = [0.0] * len(self.procs)
+        self.overs = [0] * len(self.procs)
         self.frames = 0
         self._t0 = time.monotonic()
         self._next = self._t0 + every
@@ -87,25 +91,30 @@ class LiveMonitor:
         self.stream.write(text + "\n")
         self.stream.flush()
 
-    def hop_done(self, frames: int, processing: float, waiting: float, sources: list[Any]) -> None:
+    def hop_done(self, frames: int, processing: float, waiting: float, sources: list[Any], stage: int = 0) -> None:
+        """``frames`` hops took ``processing`` seconds in ``stage`` (0: the one that reads the sound card)."""
         per = processing / max(frames, 1)
-        self.proc.extend([per] * frames)
-        self.proc_total += processing
-        self.over_budget += frames if per > self.hop_seconds else 0
-        self.frames += frames
+        self.procs[stage].extend([per] * frames)
+        self.totals[stage] += processing
+        self.overs[stage] += frames if per > self.hop_seconds else 0
+        if stage == 0:
+            self.frames += frames
         now = time.monotonic()
         if per > self.hop_seconds and now - self._behind_said > self.every:
             self._behind_said = now
-            msg = (f"live: processing is falling behind: a hop took {per * 1e3:.1f} ms, its audio lasts "
-                   f"{self.hop_seconds * 1e3:.1f} ms; the input buffer absorbs it until it overflows")
+            where = f" in pipeline stage {stage + 1}" if len(self.procs) > 1 else ""
+            msg = (f"live: processing is falling behind{where}: a hop took {per * 1e3:.1f} ms, its audio lasts "
+                   f"{self.hop_seconds * 1e3:.1f} ms; the input buffer absorbs it until it overflows{self.hint}")
             self.warnings.append(msg)
             self.notice(msg)
-        if now >= self._next:
+        if stage == 0 and now >= self._next:
             self._next = now + self.every
             self.notice(self.line(sources))
 
     def stats(self, sources: list[Any]) -> dict:
-        proc = np.fromiter(self.proc, float) if self.proc else np.zeros(1)
+        busiest = int(np.argmax(self.totals))
+        procs = [np.fromiter(p, float) if p else np.zeros(1) for p in self.procs]
+        proc = procs[busiest]
         audio = self.frames * self.hop_seconds
         status = {}
         for s in sources:
@@ -113,25 +122,31 @@ class LiveMonitor:
                 status[s.ctx.block_id if s.ctx else s.type_name] = s.status()
         latencies = [v.get("latency", 0.0) or 0.0 for v in status.values()]
         fills = [v.get("buffer_fill", 0.0) or 0.0 for v in status.values()]
-        latency = max(latencies, default=0.0) + max(fills, default=0.0) + float(np.median(proc))
-        return {
+        medians = [float(np.median(p)) for p in procs]
+        latency = max(latencies, default=0.0) + max(fills, default=0.0) + sum(medians)
+        out = {
             "audio_seconds": audio,
-            "real_time_factor": float(self.proc_total / audio) if audio else 0.0,
+            "real_time_factor": float(self.totals[busiest] / audio) if audio else 0.0,
             "hop_ms": self.hop_seconds * 1e3,
-            "processing_ms_median": float(np.median(proc) * 1e3),
+            "processing_ms_median": medians[busiest] * 1e3,
             "processing_ms_p99": float(np.percentile(proc, 99) * 1e3),
-            "hops_over_budget": int(self.over_budget),
+            "hops_over_budget": int(max(self.overs)),
             "latency_ms": latency * 1e3,
             "sources": status,
             "warnings": list(self.warnings),
         }
+        if len(procs) > 1:
+            out["stages_processing_ms_median"] = [m * 1e3 for m in medians]
+        return out
 
     def line(self, sources: list[Any]) -> str:
         st = self.stats(sources)
         over = sum(int(v.get("overflows", 0)) for v in st["sources"].values())
         under = sum(int(v.get("underflows", 0)) for v in st["sources"].values())
+        stages = st.get("stages_processing_ms_median")
+        per_stage = f" (stages {' | '.join(f'{m:.2f}' for m in stages)} ms)" if stages else ""
         return (f"live: {st['audio_seconds']:.1f} s  RTF {st['real_time_factor']:.3f}  hop {st['hop_ms']:.1f} ms: "
-                f"median {st['processing_ms_median']:.2f} ms, p99 {st['processing_ms_p99']:.2f} ms  "
+                f"median {st['processing_ms_median']:.2f} ms, p99 {st['processing_ms_p99']:.2f} ms{per_stage}  "
                 f"latency {st['latency_ms']:.0f} ms  overflows {over}  underflows {under}")
 
     def final(self, sources: list[Any]) -> dict:

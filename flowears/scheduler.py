@@ -152,9 +152,10 @@ class Scheduler:
         processes = self.opt.processes if self.opt.processes is not None else min(os.cpu_count() or 1, 4)
         if processes < 1:
             raise RunError(f"processes must be at least 1, got {processes}")
-        # Live runs stay in one process: each hop goes through the whole graph before the next is read,
-        # which keeps latency at one hop and the per-hop report meaningful.
-        self.processes = 1 if self.live else processes
+        # Live runs stay in one process unless asked (--processes): each hop then goes through the whole
+        # graph before the next is read. In stages, a hop's latency is the same (plus the hand-over), and
+        # the next hop is read while the later stages work, so a graph that is too slow for one core keeps up.
+        self.processes = 1 if self.live and self.opt.processes is None else processes
         first = checked.out_specs[self.sources[0]]
         meta = next(iter(first.values())).meta
         self.hop = meta.hop or 1
@@ -211,17 +212,21 @@ class Scheduler:
         except (BlockError, ValueError, OSError) as exc:
             raise RunError(f"block {b!r} ({block.type_name}) could not start: {exc}") from None
 
-    def _plan(self) -> StagePlan | None:
-        """The stages of a multi-process run, or None to run everything here."""
-        if self.processes < 2 or len(self.workers) < 2 or not fork_available():
-            return None
+    def _plan(self) -> tuple[StagePlan | None, str]:
+        """The stages of a multi-process run, or None to run everything here, and why not."""
+        if self.processes < 2 or len(self.workers) < 2:
+            return None, ""
+        if not fork_available():
+            return None, "this system cannot fork processes"
         if any(hasattr(self.g.blocks[b], "status") for b in self.workers):
-            return None  # a sound-card sink (a file played to a device) stays with the run's report
+            # a sound-card sink (a file played to a device) stays with the run's report
+            return None, "a sound-card sink reports to the run"
         if threading.active_count() > 1:
-            return None  # forking a process that runs other threads can leave the child on a held lock
+            # forking a process that runs other threads can leave the child on a held lock
+            return None, "the program runs other threads"
         costs = {b: float(getattr(self.g.blocks[b], "cost", 1.0)) for b in self.workers}
         plan = plan_stages(self.workers, self._wiring, costs, self.processes)
-        return plan if len(plan.blocks) > 1 else None
+        return (plan, "") if len(plan.blocks) > 1 else (None, "")
 
     def run(self) -> RunResult:
         g, opt = self.g, self.opt
@@ -231,11 +236,19 @@ class Scheduler:
         stream = opt.stream if opt.stream is not None else sys.stderr
         show = opt.progress if opt.progress is not None else bool(getattr(stream, "isatty", lambda: False)())
         progress = Progress(stream, self.total_frames, self.hop, self.sample_rate, enabled=show and not self.live)
-        monitor = LiveMonitor(stream, self.hop, self.sample_rate, opt.live_report_every) if self.live else None
         # Live: ask for up to LIVE_CATCH_UP hops; a source that keeps up returns one (lowest latency), one that
         # fell behind returns what has piled up, so the graph catches up at batch efficiency.
         batch = min(opt.batch, LIVE_CATCH_UP) if self.live else opt.batch
-        plan = self._plan()
+        plan, single = self._plan()
+        if single and opt.processes is not None and opt.processes > 1:
+            print(f"flowears: running in one process: {single}", file=stream)
+        monitor = None
+        if self.live:
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+            hint = ("; --processes 2 runs the graph in two pipeline stages, one per core"
+                    if plan is None and cores > 1 and opt.processes is None else "")
+            monitor = LiveMonitor(stream, self.hop, self.sample_rate, opt.live_report_every,
+                                  stages=1 if plan is None else len(plan.blocks), hint=hint)
         local = [b for b in g.order if plan is None or b in self.sources or b in plan.blocks[0]]
         stages: list[StageProcess] = []
         first = None
@@ -256,7 +269,7 @@ class Scheduler:
                 for index in range(1, len(plan.blocks)):
                     stage = StageProcess(index, plan, inbox, self._stage_step, partial(self._start_block,
                                          report=progress), lambda b: self.g.blocks[b].stop(), self._taps, self.clock,
-                                         cpu=pinning.core(index))
+                                         cpu=pinning.core(index), report_hops=monitor is not None)
                     stage.launch()
                     stages.append(stage)
                     inbox = stage.next_inbox
@@ -267,7 +280,7 @@ class Scheduler:
             result.setup_seconds = t_start - t_setup
             if plan is not None:
                 with pinning:
-                    self._loop_staged(batch, profile, tapped, progress, t_start, plan, first, stages)
+                    self._loop_staged(batch, profile, tapped, progress, t_start, plan, first, stages, monitor)
             else:
                 self._loop_sequential(batch, profile, tapped, progress, monitor, t_start)
             result.interrupted = self._interrupt
@@ -287,6 +300,8 @@ class Scheduler:
                     pass
                 for stage in stages:
                     report = stage.finish()
+                    if monitor is not None:
+                        self._stage_hops(monitor, stage)
                     stage_error = stage_error or report.error
                     errors.extend(report.stop_errors)
                     for b, (seconds, calls) in report.profile.items():
@@ -378,13 +393,16 @@ class Scheduler:
             progress.update(self.clock.frames, time.perf_counter() - t_start)
 
     def _loop_staged(self, batch: int, profile: dict, tapped: dict, progress: Progress, t_start: float,
-                     plan: StagePlan, first: Any, stages: list[StageProcess]) -> None:
+                     plan: StagePlan, first: Any, stages: list[StageProcess],
+                     monitor: LiveMonitor | None = None) -> None:
         """Run stage 0 here and send each batch down the pipeline of forked stages (:mod:`flowears.stages`)."""
         here = set(self.sources) | set(plan.blocks[0])
         local_taps = {t: bp for t, bp in self._taps.items() if bp[0] in here}
         needs = plan.needs[1]
         while True:
+            t_wait = time.perf_counter()
             got = self._next_batch(batch, profile)
+            t_ready = time.perf_counter()
             if got is None:
                 return
             n, outputs = got
@@ -402,7 +420,17 @@ class Scheduler:
             except (BrokenPipeError, OSError):
                 raise RunError(stages[0].poll_error() or "the process of stage 1 stopped reading") from None
             self.clock.frames += n
+            if monitor is not None:
+                if not header.finished_input:
+                    monitor.hop_done(n, time.perf_counter() - t_ready, t_ready - t_wait, self._reporters())
+                for stage in stages:
+                    self._stage_hops(monitor, stage)
             progress.update(self.clock.frames, time.perf_counter() - t_start)
+
+    def _stage_hops(self, monitor: LiveMonitor, stage: StageProcess) -> None:
+        """Give the live report the batches a forked stage finished (their times were measured there)."""
+        for frames, seconds in stage.take_hops():
+            monitor.hop_done(frames, seconds, 0.0, self._reporters(), stage=stage.index)
 
     def _reporters(self) -> list:
         """Blocks with a ``status()`` for the live report: sound-card sources and sinks."""

@@ -146,11 +146,17 @@ class StageProcess:
         The run's clock (this process's copy): set from each batch's header before its blocks run.
     cpu : int, optional
         The core to pin the stage's process to (:class:`CorePinning`).
+    report_hops : bool
+        Send the processing time of every batch back (live runs: the parent's real-time report), read
+        with :meth:`take_hops`.
     """
 
     def __init__(self, index: int, plan: StagePlan, inbox: Connection, step: Callable, start: Callable,
-                 stop: Callable, taps: dict[str, tuple[str, str]], clock: Any, cpu: int | None = None) -> None:
+                 stop: Callable, taps: dict[str, tuple[str, str]], clock: Any, cpu: int | None = None,
+                 report_hops: bool = False) -> None:
         self.index, self.plan, self.inbox, self.cpu = index, plan, inbox, cpu
+        self.report_hops = report_hops
+        self._hops: list[tuple[int, float]] = []    # (frames, seconds) of batches done, not yet taken
         self.step, self.start_block, self.stop_block, self.clock = step, start, stop, clock
         self.taps = {t: bp for t, bp in taps.items() if bp[0] in plan.blocks[index]}
         self.last = index == len(plan.blocks) - 1
@@ -205,6 +211,7 @@ class StageProcess:
             outputs: dict[str, dict[str, np.ndarray]] = {}
             for (src, port), arr in arrays.items():
                 outputs.setdefault(src, {})[port] = arr
+            t_batch = time.perf_counter()
             try:
                 for b in mine:
                     t0 = time.perf_counter()
@@ -220,6 +227,8 @@ class StageProcess:
             for tap, (b, port) in self.taps.items():
                 report.taps[tap].append(np.array(outputs[b][port]))
             self._send_on(("batch", header, {key: outputs[key[0]][key[1]] for key in forward}))
+            if self.report_hops and not header.finished_input:
+                self.results_send.send(("hop", header.n, time.perf_counter() - t_batch))
         for b in started:
             try:
                 self.stop_block(b)
@@ -240,17 +249,24 @@ class StageProcess:
 
     # -------------------------------------------------------------- in the parent
     def poll_error(self) -> str | None:
-        """An error the stage reported while running, if any (non-blocking)."""
-        while self.results_recv.poll():
+        """An error the stage reported while running, if any (non-blocking); batch timings are kept."""
+        while getattr(self, "_final", None) is None and self.results_recv.poll():
             got = self._recv()
             if isinstance(got, StageReport) and got.error:
                 self._error = got.error
                 return got.error
-            if isinstance(got, tuple):  # the final report came early: keep it for finish()
+            if isinstance(got, tuple) and got[0] == "hop":
+                self._hops.append((got[1], got[2]))
+            elif isinstance(got, tuple):  # the final report came early: keep it for finish()
                 self._final = got[1]
                 if got[1].error:
                     return got[1].error
         return getattr(self, "_error", None)
+
+    def take_hops(self) -> list[tuple[int, float]]:
+        """The ``(frames, seconds)`` of the batches this stage finished since the last call (``report_hops``)."""
+        hops, self._hops = self._hops, []
+        return hops
 
     def _recv(self) -> Any:
         try:
@@ -269,7 +285,9 @@ class StageProcess:
                 report = StageReport(error=f"stage {self.index} did not finish within {timeout:.0f} s; stopped it")
                 break
             got = self._recv()
-            if isinstance(got, tuple):
+            if isinstance(got, tuple) and got[0] == "hop":
+                self._hops.append((got[1], got[2]))
+            elif isinstance(got, tuple):
                 report = got[1]
             elif got.error:
                 self._error = got.error

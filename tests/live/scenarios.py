@@ -169,7 +169,7 @@ def graph_run(a: dict) -> dict:
     player = Player(np.load(a["play"])["x"]) if a.get("play") else None
     try:
         result = flowears.run(a["graph"], args=a.get("args"), taps=a.get("taps", []), output_dir=a["out"],
-                              stream=stream)
+                              stream=stream, processes=a.get("processes"))
     finally:
         if player is not None:
             player.close()
@@ -177,7 +177,7 @@ def graph_run(a: dict) -> dict:
     np.savez(Path(a["out"]) / "graph_run.npz", **{k.replace(".", "__"): v for k, v in result.taps.items()})
     return {"wall": wall, "wall_seconds": result.wall_seconds, "audio_seconds": result.audio_seconds,
             "interrupted": result.interrupted,
-            "live": _plain(result.live), "report": stream.getvalue(),
+            "live": _plain(result.live), "report": stream.getvalue(), "stages": result.stages,
             "connected": player.connected if player else [], "xruns": player.xruns if player else None}
 
 

@@ -53,12 +53,18 @@ def test_channel_map_picks_and_orders_device_channels(alsa_pcm, channel_map):
     np.testing.assert_array_equal(y[:n] * 32768.0, alsa_pcm.x[:, channel_map].astype(np.float32))
 
 
-def test_device_source_and_file_source_give_identical_outputs(alsa_pcm, tmp_path):
+@pytest.mark.parametrize("processes", [None, 2])
+def test_device_source_and_file_source_give_identical_outputs(alsa_pcm, tmp_path, processes):
+    # live runs stay in one process by default; --processes 2 pipelines them, with the same bits
     n = alsa_pcm.frames
     taps = ["src.samples", "stft.spectra", "istft.samples"]
     live = run_scenario("graph_run", {"graph": str(HERE / "from_device.yaml"), "args": {"duration": n / RATE},
-                                      "taps": taps, "out": str(alsa_pcm.out)}, alsa_pcm.env)
+                                      "taps": taps, "out": str(alsa_pcm.out), "processes": processes}, alsa_pcm.env)
     assert live["live"] is not None, "a device source runs live"
+    assert len(live["stages"]) == (processes or 1), live["stages"]
+    if processes:
+        assert len(live["live"]["stages_processing_ms_median"]) == processes
+        assert "stages" in live["report"]
     dev = np.load(alsa_pcm.out / "graph_run.npz")
     file_out = tmp_path / "file_run"
     ref = flowears.run(HERE / "from_file.yaml", args={"path": str(alsa_pcm.raw)}, taps=taps, output_dir=file_out)

@@ -83,6 +83,51 @@ def test_live_run_reports_real_time_figures_and_captures_exactly(jack_server, tm
     assert out.shape == rec.shape and np.abs(out - rec).max() < 1e-5  # STFT -> ISTFT reconstructs
 
 
+def test_live_run_in_two_pipeline_stages_reports_each_stage(jack_server, tmp_path):
+    # (the bits of a staged live run against a file run: tests/live/test_live_alsa.py)
+    got = run_scenario("graph_run", {"graph": str(HERE / "live_capture.yaml"), "args": {"duration": 2.0},
+                                     "out": str(tmp_path), "processes": 2}, jack_server.env)
+    live = got["live"]
+    assert len(got["stages"]) == 2, got["stages"]
+    assert abs(live["audio_seconds"] - 2.0) < 0.02 and 1.8 < got["wall_seconds"] < 5.0
+    stages = live["stages_processing_ms_median"]
+    assert len(stages) == 2 and all(0 < m < 5 * HOP_MS for m in stages)
+    assert live["processing_ms_median"] == pytest.approx(max(stages), rel=0.5)
+    assert live["latency_ms"] >= sum(stages)
+    assert "(stages " in got["report"]
+    mic = live["sources"]["mic"]
+    assert mic["buffer_overruns"] == 0 and mic["dropped_frames"] == 0
+    rec, _ = sf.read(tmp_path / "rec.wav", dtype="float32")
+    out, _ = sf.read(tmp_path / "out.wav", dtype="float32")
+    assert out.shape == rec.shape == (2 * RATE, 8) and np.abs(out - rec).max() < 1e-5
+
+
+def test_processes_refused_by_a_program_with_threads_says_why(jack_server, tmp_path):
+    # the test's JACK player runs threads in the process: forking is not safe, the run says so and goes on
+    np.savez(tmp_path / "play.npz", x=_signal(1.0, seed=14))
+    got = run_scenario("graph_run", {"graph": str(HERE / "live_capture.yaml"), "play": str(tmp_path / "play.npz"),
+                                     "args": {"duration": 1.0}, "out": str(tmp_path), "processes": 2},
+                       jack_server.env)
+    assert len(got["stages"]) == 1
+    assert "running in one process: the program runs other threads" in got["report"]
+    assert abs(got["live"]["audio_seconds"] - 1.0) < 0.02
+
+
+def test_a_slow_block_in_a_forked_stage_is_reported_as_falling_behind(jack_server, tmp_path):
+    # the slow block runs in the second stage: its time is measured there and reaches the report
+    got = run_scenario("graph_run", {"graph": str(HERE / "live_capture_late_slow.yaml"), "processes": 2,
+                                     "args": {"duration": 1.5, "delay": 0.025, "buffer": 0.25},
+                                     "out": str(tmp_path)}, jack_server.env)
+    assert got["stages"][1][0] == "slow", got["stages"]
+    live = got["live"]
+    assert live["hops_over_budget"] > 0 and live["stages_processing_ms_median"][1] > HOP_MS
+    assert live["processing_ms_median"] > HOP_MS
+    assert any("falling behind in pipeline stage 2" in w for w in live["warnings"])
+    mic = live["sources"]["mic"]
+    assert mic["dropped_frames"] > 0 and mic["frames_read"] + mic["dropped_frames"] == mic["frames_captured"]
+    assert sf.info(tmp_path / "out.wav").frames == mic["frames_read"]  # every hop read is in the output
+
+
 def test_a_slow_block_overflows_and_the_loss_is_counted_and_reported(jack_server, tmp_path):
     got = run_scenario("graph_run", {"graph": str(HERE / "live_capture.yaml"),
                                      "args": {"duration": 1.5, "delay": 0.025, "buffer": 0.25},
@@ -98,6 +143,7 @@ def test_a_slow_block_overflows_and_the_loss_is_counted_and_reported(jack_server
     assert all(e["t"] >= 0 and e["frame"] >= 0.25 * RATE for e in overruns)  # not before the buffer filled
     assert live["hops_over_budget"] > 0 and live["processing_ms_median"] > HOP_MS
     assert any("falling behind" in w for w in live["warnings"])
+    assert any("--processes 2" in w for w in live["warnings"])  # the way out, on a machine with 2 cores
     report = got["report"]
     assert "falling behind" in report and "input buffer full" in report and "frames lost" in report
     assert f"overflows {mic['overflows']}" in report
