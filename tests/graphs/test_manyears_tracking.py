@@ -39,24 +39,28 @@ def scene(tmp_path_factory):
 
 
 def test_static_two_speakers(scene):
-    # ODAS: detection 1.00, median 0.9 deg, 0.11 s to first detection; ManyEars C: 0.68, 1.8 deg, 3.0 s
+    # ODAS: detection 1.00, median 0.9 deg, 0.11 s to first detection; ManyEars C: 0.68, 1.8 deg, 3.0 s.
+    # Issue 4's floors (0.97, 1.0 deg, 0.3 s) and ODAS's median and first detection beaten (measured 0.99,
+    # 0.19 deg, 0.08 s); its detection of 1.00 can only be equalled.
     require(scene("static"), detection_rate_min=0.97, worst_detection_rate_min=0.97,
-            loc_error_median_deg_max=1.0, worst_loc_error_median_deg_max=1.0,
-            onset_latency_s_max=0.3, worst_onset_latency_s_max=0.3, **NO_FALSE_TRACK)
+            loc_error_median_deg_max=0.9, worst_loc_error_median_deg_max=1.0,
+            onset_latency_s_max=0.11, worst_onset_latency_s_max=0.3, **NO_FALSE_TRACK)
 
 
 def test_moving_a(scene):
-    # ODAS: detection 0.93, median 3.3 deg; ManyEars C: 0.16, 7.0 deg. Each talker within 2 deg (measured 1.42
-    # and 1.58 deg worst on seeds 0 and 1; 2.80 and 2.73 without loc.source_distance's near-field correction)
-    require(scene("moving_a"), detection_rate_min=0.9, loc_error_median_deg_max=3.0,
+    # ODAS: detection 0.93, median 3.3 deg; ManyEars C: 0.16, 7.0 deg. More than ODAS detects (measured 0.97),
+    # and each talker within 2 deg (measured 1.23 deg worst; 2.80 with plane waves and no correction)
+    require(scene("moving_a"), detection_rate_min=0.93, loc_error_median_deg_max=3.0,
             worst_loc_error_median_deg_max=2.0, **NO_FALSE_TRACK)
 
 
 def test_moving_b_crossing_keeps_the_ids(scene):
     # ODAS: detection 0.95, median 3.1 deg, ids swapped after the crossing except with its Kalman tracker.
-    # Each talker within 2 deg (1.57 and 1.68 deg worst on seeds 0 and 1; 2.38 and 2.35 without the correction)
-    require(scene("moving_b"), detection_rate_min=0.9, loc_error_median_deg_max=3.0, worst_loc_error_median_deg_max=2.0,
-            crossings_min=1, undecided_crossings_max=0, swaps_max=0, **NO_FALSE_TRACK)
+    # More than ODAS detects (measured 0.96 on seeds 0 and 1), each talker within 2 deg (1.08 deg worst; 2.38
+    # with plane waves and no correction), ids kept.
+    require(scene("moving_b"), detection_rate_min=0.95, loc_error_median_deg_max=3.0,
+            worst_loc_error_median_deg_max=2.0, crossings_min=1, undecided_crossings_max=0, swaps_max=0,
+            **NO_FALSE_TRACK)
 
 
 def test_four_sources(scene):
