@@ -1196,19 +1196,24 @@ class SrpPhat(Block):
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
-        stream_array(self, meta)
+        self._check_distance(stream_array(self, meta))
         return meta
+
+    def _check_distance(self, arr: MicArray) -> None:
+        """A :class:`BlockError` if ``source_distance`` would put the sources inside the array."""
+        if self.source_distance is None:
+            return
+        reach = float(np.linalg.norm(arr.positions - arr.positions.mean(axis=0), axis=1).max())
+        if self.source_distance <= reach:
+            raise BlockError(f"{self.type_name}: source_distance {self.source_distance:g} m puts the sources "
+                             f"inside the array {arr.name} (its microphones reach {reach:.2f} m from their "
+                             "centroid); give the talkers' distance, or null for plane waves")
 
     def start(self, ctx: RunContext) -> None:
         self.ctx = ctx
         meta = ctx.meta
         arr = array_for_run(self, ctx)
-        if self.source_distance is not None:
-            reach = float(np.linalg.norm(arr.positions - arr.positions.mean(axis=0), axis=1).max())
-            if self.source_distance <= reach:
-                raise BlockError(f"{self.type_name}: source_distance {self.source_distance:g} m puts the sources "
-                                 f"inside the array {arr.name} (its microphones reach {reach:.2f} m from their "
-                                 "centroid); give the talkers' distance, or null for plane waves")
+        self._check_distance(arr)
         try:
             self._tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.f_low,
                                        self.f_high, self.level, self.coarse_level, self.oversample,
