@@ -1,0 +1,147 @@
+"""A long live run: a scene's mixture looped into the ManyEars graph through a JACK server, for minutes.
+
+Run: ``python benchmarks/soak_live.py --minutes 10 [--processes 2] [--scene tests/scenes/static.yaml]``.
+
+Starts ``jackd`` on the dummy driver (48 kHz, 512-frame periods, 8 in / 8 out; no sound card), plays the
+scene's simulated mixture in a loop from a JACK client of this script, and runs ``graphs/manyears.yaml`` live
+from ``profile:jack_dummy8`` for the given time.  Every ``--every`` seconds it samples the process's resident
+memory; at the end it prints the live report (real-time factor, per-hop processing median and 99th
+percentile, latency, overflows, dropped frames), the memory at start and end, the ids tracked, and checks
+that every output file is complete.  The player runs threads, so the graph runs in one process (the run
+says so if ``--processes`` asks for more).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import soundfile as sf
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests" / "live"))
+
+
+def rss_mb() -> float:
+    """Resident memory of this process, MB."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def start_jackd(name: str) -> subprocess.Popen:
+    env = dict(os.environ, JACK_NO_AUDIO_RESERVATION="1")
+    proc = subprocess.Popen(["jackd", "-n", name, "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "512",
+                             "-C", "8", "-P", "8"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    ok = subprocess.run(["jack_wait", "-s", name, "-w", "-t", "10"], env=env, capture_output=True, text=True)
+    if ok.returncode != 0 or proc.poll() is not None:
+        proc.kill()
+        raise SystemExit(f"jackd did not start: {ok.stdout} {proc.stderr.read().decode(errors='replace')}")
+    time.sleep(0.2)
+    return proc
+
+
+def run_child(ns: argparse.Namespace) -> None:
+    """The live run itself, in a process of its own (no player threads in it, so stages can fork)."""
+    import flowears
+
+    out = Path(ns.out)
+    memory: list[tuple[float, float]] = [(0.0, rss_mb())]
+    done = threading.Event()
+
+    def sample() -> None:
+        t0 = time.monotonic()
+        while not done.wait(ns.every):
+            memory.append((time.monotonic() - t0, rss_mb()))
+
+    report = io.StringIO()
+    # the sampler is a thread: start it after the stages are forked (the first report comes later anyway)
+    timer = threading.Timer(1.0, lambda: threading.Thread(target=sample, daemon=True).start())
+    t0 = time.perf_counter()
+    try:
+        timer.start() if ns.processes in (None, 1) else None
+        result = flowears.run(ROOT / "graphs" / "manyears.yaml", args={"input": "profile:jack_dummy8"},
+                              output_dir=out, stream=report, processes=ns.processes,
+                              max_frames=int(ns.minutes * 60 * 48000 / 512))
+    finally:
+        done.set()
+    memory.append((time.perf_counter() - t0, rss_mb()))
+    (out / "soak.json").write_text(json.dumps({"wall": time.perf_counter() - t0, "live": result.live,
+                                               "stages": result.stages, "memory": memory,
+                                               "report": report.getvalue()}, default=str))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--scene", default=str(ROOT / "tests" / "scenes" / "static.yaml"))
+    parser.add_argument("--processes", type=int, default=None)
+    parser.add_argument("--every", type=float, default=10.0, help="seconds between memory samples")
+    parser.add_argument("--out", default=None, help="output folder (default: a temporary one)")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    ns = parser.parse_args()
+    if ns.child:
+        run_child(ns)
+        return
+
+    from flowears.evaluate.regression import simulated
+
+    mixture, _ = sf.read(simulated(ns.scene) / "mixture.wav", dtype="float32")
+    name = f"flowears-soak-{os.getpid()}"
+    os.environ.update(JACK_DEFAULT_SERVER=name, JACK_NO_START_SERVER="1", JACK_NO_AUDIO_RESERVATION="1")
+    out = Path(ns.out or tempfile.mkdtemp(prefix="flowears-soak-"))
+    server = start_jackd(name)
+    try:
+        from scenarios import Player
+
+        player = Player(mixture)
+        try:
+            cmd = [sys.executable, __file__, "--child", "--minutes", str(ns.minutes), "--every", str(ns.every),
+                   "--out", str(out)] + (["--processes", str(ns.processes)] if ns.processes else [])
+            child = subprocess.run(cmd, capture_output=True, text=True)
+        finally:
+            player.close()
+    finally:
+        server.terminate()
+        server.wait(5)
+    if child.returncode != 0:
+        raise SystemExit(f"the live run failed ({child.returncode}):\n{child.stderr[-3000:]}")
+    got = json.loads((out / "soak.json").read_text())
+    live = got["live"] or {}
+    mic = live.get("sources", {}).get("src", {})
+    ids = set()
+    lines = 0
+    with open(out / "tracks.jsonl") as f:
+        for line in f:
+            lines += 1
+            ids.update(s["id"] for s in json.loads(line)["sources"])
+    wavs = sorted((out / "separated").glob("*.wav")) + sorted((out / "postfiltered").glob("*.wav"))
+    lengths = sorted({sf.info(w).frames for w in wavs})
+    stages = live.get("stages_processing_ms_median")
+    print(f"soak: {live.get('audio_seconds', 0):.0f} s of audio live in {got['wall']:.0f} s, "
+          f"{len(got['stages'])} process(es)" + (f" (stages {' | '.join(f'{m:.2f}' for m in stages)} ms)"
+                                                  if stages else ""))
+    print(f"  RTF {live.get('real_time_factor', 0):.3f}, per hop median {live.get('processing_ms_median', 0):.2f} "
+          f"ms, p99 {live.get('processing_ms_p99', 0):.2f} ms (hop {live.get('hop_ms', 0):.1f} ms), hops over "
+          f"budget {live.get('hops_over_budget')}, latency {live.get('latency_ms', 0):.0f} ms")
+    print(f"  overflows {mic.get('overflows')}, dropped frames {mic.get('dropped_frames')}, "
+          f"player xruns {player.xruns}")
+    rss = np.array([m for _, m in got["memory"]])
+    print(f"  memory of the run's process: {rss[0]:.0f} MB before, {rss[min(1, len(rss) - 1)]:.0f} MB at the "
+          f"first sample, {rss[-1]:.0f} MB at the end (max {rss.max():.0f}, {len(rss)} samples)")
+    print(f"  {lines} frames in tracks.jsonl, {len(ids)} ids; {len(wavs)} WAV files of {lengths} samples")
+    for w in live.get("warnings", [])[:3]:
+        print(f"  warning: {w}")
+    print(f"  outputs in {out}")
+
+
+if __name__ == "__main__":
+    main()
