@@ -16,8 +16,14 @@ How a frame is searched
    bound, a few cells at a time); the best one is refined
    off the grid by Newton's method on the sphere (trust region; the interpolated correlations are
    differentiated analytically), so the estimate has no plateau or grid bias.
-5. The source found is projected out of the weighted spectra (per bin, the component along its
-   steering vector), the correlations are recomputed, and the next of the Q searches starts.
+5. The source found is removed from the cross-spectra (CLEAN: the plane wave's share of each bin,
+   :func:`remove_source`; or, with ``removal: projection``, the component along its steering vector is
+   projected out of the weighted spectra), the correlations are recomputed, and the next of the Q
+   searches starts.
+
+The steering is of plane waves, or with ``source_distance`` of spherical waves from that distance from
+the microphones' centroid (near-field): the grid's pair delays, the refinement's derivatives and the
+removal's steering vectors then all use the travel times from ``centroid + r u`` to each microphone.
 
 Energy scale
 ------------
