@@ -245,8 +245,10 @@ class Scheduler:
         monitor = None
         if self.live:
             cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+            # only with a core to spare for the sound server and the card's callback: on 2 cores, with a JACK
+            # server and a player running, two stages measured no faster than one (benchmarks/soak_live.py)
             hint = ("; --processes 2 runs the graph in two pipeline stages, one per core"
-                    if plan is None and cores > 1 and opt.processes is None else "")
+                    if plan is None and cores > 2 and opt.processes is None else "")
             monitor = LiveMonitor(stream, self.hop, self.sample_rate, opt.live_report_every,
                                   stages=1 if plan is None else len(plan.blocks), hint=hint)
         local = [b for b in g.order if plan is None or b in self.sources or b in plan.blocks[0]]

@@ -3,6 +3,8 @@ mismatches and a server that dies mid-run."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import soundfile as sf
@@ -143,7 +145,9 @@ def test_a_slow_block_overflows_and_the_loss_is_counted_and_reported(jack_server
     assert all(e["t"] >= 0 and e["frame"] >= 0.25 * RATE for e in overruns)  # not before the buffer filled
     assert live["hops_over_budget"] > 0 and live["processing_ms_median"] > HOP_MS
     assert any("falling behind" in w for w in live["warnings"])
-    assert any("--processes 2" in w for w in live["warnings"])  # the way out, on a machine with 2 cores
+    # the way out, on a machine with a core to spare for the sound server
+    cores = len(os.sched_getaffinity(0))
+    assert any("--processes 2" in w for w in live["warnings"]) == (cores > 2)
     report = got["report"]
     assert "falling behind" in report and "input buffer full" in report and "frames lost" in report
     assert f"overflows {mic['overflows']}" in report
