@@ -41,8 +41,10 @@ def _scene(tmp_path: Path, array: str, rate: int) -> Path:
 
 
 def _four_mic(tmp_path: Path) -> dict:
-    return run_scene(GRAPH, _scene(tmp_path, "respeaker_usb4", 16000), args={"hop": 256, "frame": 512},
-                     workdir=tmp_path, audio=False)
+    # the whole band up to Nyquist: a 6.4 cm board needs the high frequencies (detection 0.79 against 0.44 with
+    # the graph's 6 kHz, docs/manyears.md)
+    return run_scene(GRAPH, _scene(tmp_path, "respeaker_usb4", 16000),
+                     args={"hop": 256, "frame": 512, "f_high": 8000}, workdir=tmp_path, audio=False)
 
 
 def test_four_microphones_at_16_khz_with_512_point_frames(tmp_path):
@@ -55,8 +57,8 @@ def test_four_microphones_at_16_khz_with_512_point_frames(tmp_path):
     require(m, loc_error_median_deg_max=10.0)
 
 
-@pytest.mark.xfail(strict=False, reason="measured: detection 0.44 within 10 deg, median error 8.5 deg "
-                                        "(elevation, 7.9 deg low), longest false track 0.7 s, on the 4-mic "
+@pytest.mark.xfail(strict=False, reason="measured: detection 0.79 within 10 deg, median error 6.7 deg "
+                                        "(elevation, 6.3 deg low), longest false track 0.65 s, on the 4-mic "
                                         "board at 16 kHz")
 def test_four_microphones_track_as_well_as_the_cube(tmp_path):
     require(_four_mic(tmp_path), detection_rate_min=0.8, loc_error_median_deg_max=5.0,
