@@ -19,6 +19,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -378,21 +379,25 @@ class Scheduler:
     def _loop_sequential(self, batch: int, profile: dict, tapped: dict, progress: Progress,
                          monitor: LiveMonitor | None, t_start: float) -> None:
         """Every block in topological order on one batch, then the next batch (live runs, ``processes=1``)."""
-        while True:
-            t_wait = time.perf_counter()
-            got = self._next_batch(batch, profile)
-            t_ready = time.perf_counter()
-            if got is None:
-                return
-            n, outputs = got
+        for n, outputs, waited, t_ready in self._timed_batches(batch, profile):
             for b in self.workers:
                 self._call(b, outputs, n, self.clock.frames, profile[b])
             for tap, (b, port) in self._taps.items():
                 tapped[tap].append(np.array(outputs[b][port]))
             self.clock.frames += n
             if monitor is not None and not self.clock.finished_input:
-                monitor.hop_done(n, time.perf_counter() - t_ready, t_ready - t_wait, self._reporters())
+                monitor.hop_done(n, time.perf_counter() - t_ready, waited, self._reporters())
             progress.update(self.clock.frames, time.perf_counter() - t_start)
+
+    def _timed_batches(self, batch: int, profile: dict) -> Iterator[tuple[int, dict, float, float]]:
+        """Yield each batch read as ``(n, outputs, seconds waited for it, time it was ready)``, until the end."""
+        while True:
+            t_wait = time.perf_counter()
+            got = self._next_batch(batch, profile)
+            t_ready = time.perf_counter()
+            if got is None:
+                return
+            yield got[0], got[1], t_ready - t_wait, t_ready
 
     def _loop_staged(self, batch: int, profile: dict, tapped: dict, progress: Progress, t_start: float,
                      plan: StagePlan, first: Any, stages: list[StageProcess],
@@ -401,13 +406,7 @@ class Scheduler:
         here = set(self.sources) | set(plan.blocks[0])
         local_taps = {t: bp for t, bp in self._taps.items() if bp[0] in here}
         needs = plan.needs[1]
-        while True:
-            t_wait = time.perf_counter()
-            got = self._next_batch(batch, profile)
-            t_ready = time.perf_counter()
-            if got is None:
-                return
-            n, outputs = got
+        for n, outputs, waited, t_ready in self._timed_batches(batch, profile):
             header = BatchHeader(self.clock.frames, n, self.clock.input_samples, self.clock.finished_input)
             for b in plan.blocks[0]:
                 self._call(b, outputs, n, self.clock.frames, profile[b])
@@ -424,7 +423,7 @@ class Scheduler:
             self.clock.frames += n
             if monitor is not None:
                 if not header.finished_input:
-                    monitor.hop_done(n, time.perf_counter() - t_ready, t_ready - t_wait, self._reporters())
+                    monitor.hop_done(n, time.perf_counter() - t_ready, waited, self._reporters())
                 for stage in stages:
                     self._stage_hops(monitor, stage)
             progress.update(self.clock.frames, time.perf_counter() - t_start)
