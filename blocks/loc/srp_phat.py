@@ -150,9 +150,7 @@ class SrpTables:
 
     def mic_distances(self, u: np.ndarray) -> np.ndarray:
         """``(..., M)`` travel time in seconds from the near-field source in directions ``u`` to each microphone."""
-        src = self.centre + self.distance * np.asarray(u)
-        diff = src[..., None, :] - self.positions
-        return np.sqrt(np.add.reduce(diff * diff, axis=-1))
+        return travel_times(u, self.positions, self.centre, self.distance)
 
     def mic_advances(self, u: np.ndarray) -> np.ndarray:
         """``(..., M)`` each microphone's phase advance over time, s: ``X_m = S exp(j w a_m)`` for a source at ``u``.
@@ -163,6 +161,15 @@ class SrpTables:
         if self.distance is None:
             return dot3(u, self.positions)
         return -self.mic_distances(u)
+
+
+def travel_times(u: np.ndarray, positions: np.ndarray, centre: np.ndarray, distance: float) -> np.ndarray:
+    """``(..., M)`` travel time from a point ``distance`` away from ``centre`` in directions ``u`` to each microphone.
+
+    All in seconds (positions and distances divided by the speed of sound); ``u`` is ``(..., 3)``.
+    """
+    diff = (centre + distance * np.asarray(u))[..., None, :] - positions
+    return np.sqrt(np.add.reduce(diff * diff, axis=-1))
 
 
 def band_bins(sample_rate: float, frame_length: int, f_low: float, f_high: float) -> np.ndarray:
@@ -244,9 +251,8 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
     if near is None:
         fine_delays = dot3(hier.fine.points, d)
     else:
-        probe = SrpTables(bins, omega, pairs, scaled, 0.0, 1.0, 0, np.zeros((0, 0)), hier, *(None,) * 5,
-                          distance=near, centre=centre)
-        fine_delays = probe.pair_delays(hier.fine.points)
+        times = travel_times(hier.fine.points, scaled, centre, near)
+        fine_delays = times[:, pairs[:, 0]] - times[:, pairs[:, 1]]
     fine_lags = (fine_delays - lag0) / lag_step                        # (G, P) in lag steps
     i0 = np.clip(np.floor(fine_lags).astype(np.int64), 0, lags - 2)
     fine_index = i0 + np.arange(p) * lags
