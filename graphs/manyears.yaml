@@ -41,7 +41,11 @@ blocks:
   # revive_time 3 s: a talker whose pause outlasts the track's allowance gets its id (and, with the IMM, its
   # averaged position) back when heard again within 10 deg (docs/blocks/tracking.md, revival). Four sources:
   # detection 0.91 -> 0.93 (worst talker 0.76 -> 0.85), id switches 7 -> 0; the other scenes barely move.
-  track:    {type: track.Kalman, delete_time: 0.35, slots: 12, still_motion: [0.5, 0.005], revive_time: 3.0}   # or track.ParticleFilter
+  # handover_separation 25 deg: a track quiet for delete_time next to a newly confirmed one goes at once (its
+  # talker walked there while silent; a still track cannot follow). Moving A's longest false track 0.97 -> 0.53 s;
+  # nothing else changes on the five scenes (seeds 0 and 1).
+  track:    {type: track.Kalman, delete_time: 0.35, slots: 12, still_motion: [0.5, 0.005], revive_time: 3.0,
+             handover_separation: 25}   # or track.ParticleFilter
   sep:      {type: sep.Gss}
   post:     {type: sep.PostFilter}
   sep_wave: {type: dsp.SourceIstft}

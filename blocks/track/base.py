@@ -58,6 +58,9 @@ class TrackerBlock(Block):
                         doc="a deleted track can come back, with its id, for this long (0: never)")
     revive_separation = Param(float, default=10.0, gt=0, le=90, unit="deg",
                               doc="a new track this close to a deleted one revives it")
+    handover_separation = Param(float, default=0.0, ge=0, le=90, unit="deg",
+                                doc="a track quiet for delete_time this close to a newly confirmed one is deleted "
+                                    "(its talker moved while silent); 0: off")
     gate = Param(float, default=1e-6, gt=0, lt=1,
                  doc="pairings less likely than this x (false alarm + new source) are pruned")
     assignment = Param(str, default="gated", choices=("gated", "exhaustive"),
@@ -84,7 +87,8 @@ class TrackerBlock(Block):
             establish_time=self.establish_time,
             moving_speed=math.inf if self.moving_speed is None else math.radians(self.moving_speed),
             gate=self.gate, assignment=self.assignment, revive_time=self.revive_time,
-            revive_separation=math.radians(self.revive_separation))
+            revive_separation=math.radians(self.revive_separation),
+            handover_separation=math.radians(self.handover_separation))
 
     def interval(self, meta: StreamMeta) -> float:
         """Seconds between two frames: ``update_interval`` or the stream's hop / sample rate."""

@@ -25,6 +25,11 @@ over the frames it was away, without observations) and, once confirmed, takes ba
 evidence: a talker who pauses longer than the track's allowance keeps one id (and, with the Kalman
 filters, the position averaged over everything said before), and the deleted track did not appear on
 the output while it was away.  A new track that is not confirmed gives the old one back.
+
+Hand-over (``handover_separation`` > 0): when a track is confirmed within that angle of a confirmed track
+that has had no evidence for ``delete_time`` or more, the quiet one is deleted at once rather than at the
+end of its allowance: its talker has most likely walked there while silent (a still track cannot follow
+a silent walker, and would stay where it was, false, for up to ``delete_time_max``).
 """
 
 from __future__ import annotations
@@ -103,6 +108,7 @@ class TrackerConfig:
     assignment: str = "gated"
     revive_time: float = 0.0
     revive_separation: float = math.radians(10.0)
+    handover_separation: float = 0.0
 
 
 @dataclass
@@ -168,6 +174,7 @@ class TrackerCore:
         revivable = callable(getattr(bank, "snapshot", None)) and callable(getattr(bank, "restore", None))
         self.revive_frames = frames_for(config.revive_time, dt) if config.revive_time > 0 and revivable else 0
         self._cos_revive = math.cos(config.revive_separation)
+        self._cos_handover = math.cos(config.handover_separation) if config.handover_separation > 0 else None
         self.frame = 0                   # frames processed
         self.ghosts: list[Ghost] = []    # deleted confirmed tracks, oldest first
         self._log_false = math.log(config.p_false) - LOG_4PI
@@ -302,9 +309,11 @@ class TrackerCore:
         top = cfg.moving_speed
         limited = math.isfinite(top)
         ids, drop, speeds = self.ids, [], None
+        confirmed = []
         for k in range(len(ids)):
             if ids[k] < 0:
                 if seen[k] >= self.confirm_frames:
+                    confirmed.append(k)
                     ghost = self.revive[k]
                     if ghost is None:
                         ids[k] = self.next_id
@@ -329,8 +338,24 @@ class TrackerCore:
                     drop.append(True)
                     continue
             drop.append(q >= low + int(extra))
+        if confirmed and self._cos_handover is not None:
+            self._hand_over(confirmed, drop)
         if any(drop):
             self._keep([not d for d in drop])
+
+    def _hand_over(self, confirmed: list[int], drop: list[bool]) -> None:
+        """Mark for deletion the quiet confirmed tracks near the tracks ``confirmed`` in this frame.
+
+        A track without evidence for ``delete_time`` or more, within ``handover_separation`` of a new track:
+        its talker is more likely the one now heard there, having moved while silent, than a silent
+        neighbour (with revival it comes back if it speaks again where it was).
+        """
+        positions = self.bank.positions()
+        for k in confirmed:
+            for j, i in enumerate(self.ids):
+                if (j != k and i >= 0 and j not in confirmed and not drop[j] and self.quiet[j] >= self.delete_frames
+                        and float(positions[j] @ positions[k]) > self._cos_handover):
+                    drop[j] = True
 
     def _keep(self, keep: list[bool]) -> None:
         if self.revive_frames:

@@ -119,3 +119,33 @@ def test_a_bank_without_snapshots_never_revives():
     assert core.revive_frames == 0
     before, after = _ids_before_after(run(core, pot), truth)
     assert before >= 1 and after >= 1 and before != after
+
+
+@pytest.mark.parametrize("make", TRACKERS)
+def test_a_quiet_track_is_handed_over_to_a_new_one_nearby(make):
+    # a talker speaks 2 s at 30 deg, walks silently to 50 deg in 0.6 s and speaks there. A Kalman track cannot
+    # follow a silent walker and would wait at 30 deg for its allowance (up to 1.5 s); with
+    # handover_separation 25 deg it goes as soon as the new track is confirmed. (A particle filter's cloud
+    # spreads and may catch up with the talker instead.) A silent talker 60 deg away keeps its track.
+    talk, walk, again = int(2.0 / FRAME_DT), int(0.6 / FRAME_DT), int(1.5 / FRAME_DT)
+    frames = talk + walk + again
+    walker = np.concatenate([sy.static(30.0, talk, 10.0), sy.moving(30.0, 50.0, walk, 10.0),
+                             sy.static(50.0, again, 10.0)])
+    walker[talk:talk + walk] = np.nan
+    neighbour = sy.static(-30.0, frames, 10.0)
+    neighbour[talk:] = np.nan
+    pot = sy.potentials_stream(np.stack([walker, neighbour]), seed=27)
+    back = talk + walk
+    late = back + int(0.25 / FRAME_DT)
+    where_it_was = sy.static(30.0, 1, 10.0)[0]
+    for separation in (0.0, 25.0):
+        out = run(make(config=TrackerConfig(handover_separation=np.radians(separation))), pot)
+        rows = out[late:]
+        on = rows[..., 0] >= 0
+        lingering = on & (sy.angle_deg(rows[..., 1:4], where_it_was) < 8.0)
+        if separation:
+            assert not lingering.any(), "a track stays where the talker was"
+        elif make is not particle:
+            assert lingering.any(), "without hand-over the old track waits"
+        near = majority(matched_ids(out, neighbour)[:talk])
+        assert (out[back + 10:back + 30, :, 0] == near).any(), "the silent neighbour's track stays"
