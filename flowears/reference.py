@@ -25,6 +25,8 @@ def _default_text(decl: Param) -> str:
 def block_text(cls: type[Block]) -> str:
     """What ``flowears blocks TYPE`` prints: doc, ports and parameters."""
     lines = [f"{cls.type_name}", "", inspect.getdoc(cls) or "(no documentation)", ""]
+    # one column for every name of the block, so that long parameter names do not push their row out of line
+    w = max([14, *(len(n) for n in (*cls.inputs, *cls.outputs, *cls.params))])
     for title, ports in (("inputs", cls.inputs), ("outputs", cls.outputs)):
         lines.append(f"{title}:")
         if not ports:
@@ -36,9 +38,9 @@ def block_text(cls: type[Block]) -> str:
             if port.optional:
                 tags.append("optional")
             tag = f" [{', '.join(tags)}]" if tags else ""
-            lines.append(f"  {name:<14} {port.type.describe():<36}{tag}")
+            lines.append(f"  {name:<{w}} {port.type.describe():<36}{tag}")
             if port.doc:
-                lines.append(f"  {'':<14} {port.doc}")
+                lines.append(f"  {'':<{w}} {port.doc}")
         lines.append("")
     lines.append("parameters:")
     if not cls.params:
@@ -50,10 +52,10 @@ def block_text(cls: type[Block]) -> str:
             extra.append(f"sets {decl.bind}")
         if decl.tunable:
             extra.append("tunable")
-        lines.append(f"  {name:<14} {decl.type_name():<9} = {_default_text(decl)}{unit}"
+        lines.append(f"  {name:<{w}} {decl.type_name():<9} = {_default_text(decl)}{unit}"
                      + (f"  ({'; '.join(extra)})" if extra else ""))
         if decl.doc:
-            lines.append(f"  {'':<14} {decl.doc}")
+            lines.append(f"  {'':<{w}} {decl.doc}")
     return "\n".join(lines)
 
 
