@@ -7,8 +7,9 @@ scene's simulated mixture in a loop from a JACK client of this script, and runs 
 from ``profile:jack_dummy8`` for the given time.  Every ``--every`` seconds it samples the process's resident
 memory; at the end it prints the live report (real-time factor, per-hop processing median and 99th
 percentile, latency, overflows, dropped frames), the memory at start and end, the ids tracked, and checks
-that every output file is complete.  The player runs threads, so the graph runs in one process (the run
-says so if ``--processes`` asks for more).
+that every output file is complete.  The server and the player run in this script's process and the graph
+in a child process of its own, so that ``--processes`` can fork pipeline stages there (the memory is then
+sampled only at the start and the end: a sampling thread would keep the run from forking).
 """
 
 from __future__ import annotations
@@ -63,11 +64,10 @@ def run_child(ns: argparse.Namespace) -> None:
             memory.append((time.monotonic() - t0, rss_mb()))
 
     report = io.StringIO()
-    # the sampler is a thread: start it after the stages are forked (the first report comes later anyway)
-    timer = threading.Timer(1.0, lambda: threading.Thread(target=sample, daemon=True).start())
     t0 = time.perf_counter()
     try:
-        timer.start() if ns.processes in (None, 1) else None
+        if ns.processes in (None, 1):  # a sampling thread would keep a staged run from forking
+            threading.Thread(target=sample, daemon=True).start()
         result = flowears.run(ROOT / "graphs" / "manyears.yaml", args={"input": "profile:jack_dummy8"},
                               output_dir=out, stream=report, processes=ns.processes,
                               max_frames=int(ns.minutes * 60 * 48000 / 512))
