@@ -44,6 +44,10 @@ class Param:
         Name of a size symbol this parameter sets (e.g. ``"Q"``).
     nullable : bool
         Whether ``null`` is allowed (meaning "derive it").
+    output : {"", "file", "dir"}
+        The value names a path the block writes (a file, or a folder of files); relative paths go to
+        the run's output folder.  The run refuses outputs that would overwrite its inputs or an earlier
+        run, and ``flowears check`` checks that they can be written (:mod:`flowears.outputs`).
     """
 
     type: Any
@@ -58,6 +62,7 @@ class Param:
     tunable: bool = False
     bind: str | None = None
     nullable: bool = False
+    output: str = ""
     name: str = field(default="", repr=False)
 
     def __set_name__(self, owner: type, name: str) -> None:

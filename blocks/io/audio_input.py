@@ -37,7 +37,7 @@ class AudioInput(Source):
     channels = Param(int, default=None, ge=1, le=256, nullable=True, doc="files: channel count of a raw file")
     sample_rate = Param(float, default=None, gt=0, nullable=True, unit="Hz",
                         doc="raw files: their rate; devices: the rate to open (default: the profile's)")
-    record = Param(str, default=None, nullable=True, doc="devices: save the raw input to this WAV while running")
+    record = Param(str, default=None, nullable=True, output="file", doc="devices: save the raw input to this WAV while running")
     device_options = Param(dict, default={}, doc="devices: more io.DeviceSource parameters (buffer, profile, ...)")
 
     def __init__(self, **values: Any) -> None:

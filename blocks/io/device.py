@@ -225,7 +225,7 @@ class DeviceSource(Source):
                     "default: the device's high latency")
     blocksize = Param(int, default=0, ge=0, unit="samples", doc="frames per PortAudio callback (0: any)")
     duration = Param(float, default=None, gt=0, nullable=True, unit="s", doc="stop after this much audio")
-    record = Param(str, default=None, nullable=True, doc="save the input the graph receives to this WAV")
+    record = Param(str, default=None, nullable=True, output="file", doc="save the input the graph receives to this WAV")
     stall_timeout = Param(float, default=2.0, gt=0, unit="s", doc="end the run when the device delivers "
                           "nothing for this long")
 

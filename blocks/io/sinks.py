@@ -58,7 +58,7 @@ class WavSink(Block):
     """
 
     samples = In(Samples("C", "H"))
-    path = Param(str, doc="output WAV file (relative paths go to the run's output folder)")
+    path = Param(str, output="file", doc="output WAV file (relative paths go to the run's output folder)")
     subtype = Param(str, default="FLOAT", choices=SUBTYPES, doc="sample format")
     align = Param(bool, default=True, doc="drop the processing delay so the output lines up with the input")
 
@@ -91,7 +91,7 @@ class SourceWavs(Block):
 
     audio = In(SourceAudio("S", "H"))
     tracks = In(Tracks("S"))
-    dir = Param(str, doc="output folder (relative paths go to the run's output folder)")
+    dir = Param(str, output="dir", doc="output folder (relative paths go to the run's output folder)")
     subtype = Param(str, default="FLOAT", choices=SUBTYPES, doc="sample format")
 
     def start(self, ctx: RunContext) -> None:
@@ -266,7 +266,7 @@ class JsonlSink(Block):
     cost = 0.4  # relative CPU per frame, for flowears.stages
 
     data = In(AnyType())
-    path = Param(str, doc="output .jsonl file (relative paths go to the run's output folder)")
+    path = Param(str, output="file", doc="output .jsonl file (relative paths go to the run's output folder)")
 
     def start(self, ctx: RunContext) -> None:
         meta = ctx.meta
