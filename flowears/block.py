@@ -1,6 +1,7 @@
 """The block API: ports and parameters declared once on the class, and a small lifecycle.
 
-A block's life: ``__init__(**params)`` validates parameters; the checker calls
+A block's life: ``__init__(**params)`` validates parameters (each against its declaration, then together
+in :meth:`Block.check_params`); the checker calls
 ``derive(meta)`` and ``sizes(meta)`` to learn what it outputs; the scheduler
 calls ``start(ctx)`` once, ``process(**inputs)`` for every batch of T frames,
 ``reset()`` to return to the initial state, and ``stop()`` at the end (also
@@ -117,14 +118,31 @@ class Block:
                 try:
                     self._param_values[name] = decl.convert(values[name], _resolve)
                 except ParamError as exc:
-                    problems.append((name, str(exc)))
+                    problems += [(name, m) for m in exc.problems]
             elif decl.required:
                 problems.append((name, "is required" + (f" ({decl.doc})" if decl.doc else "")))
             else:
                 self._param_values[name] = decl.default
+        if not problems:  # the cross-checks may read every value: only once each is valid
+            problems = list(self.check_params())
         if problems:
             raise ParamProblems(problems)
         self.ctx: RunContext | None = None
+
+    def check_params(self) -> list[tuple[str, str]]:
+        """Problems between parameter values that no single declaration can see (default: none).
+
+        Called by ``__init__`` once every value is converted; ``flowears check`` reports each problem
+        at its parameter's file:line:col.  What needs the stream (its rate, the array) belongs in
+        :meth:`derive`, which may raise :class:`ParamProblems` for the same effect.
+
+        Returns
+        -------
+        list of (str, str)
+            ``(parameter name, message)``; the message follows ``parameter 'name'`` in the report,
+            e.g. ``("f_low", "must be below f_high (4000 Hz); got 6000 Hz")``.
+        """
+        return []
 
     # ----------------------------------------------------------------- checking
     def derive(self, meta: StreamMeta) -> StreamMeta:
@@ -196,12 +214,16 @@ class Source(Block):
         return getattr(self, "_samples_read", 0)
 
 
-class ParamProblems(Exception):
-    """Raised by ``Block.__init__`` with every bad parameter at once: ``[(name, message)]``."""
+class ParamProblems(BlockError):
+    """Every bad parameter at once: ``[(name, message)]``.
+
+    Raised by ``Block.__init__`` (declarations and :meth:`Block.check_params`) and by a block's
+    ``derive`` for problems that need the stream; the checker reports each at its parameter's position.
+    """
 
     def __init__(self, problems: list[tuple[str, str]]) -> None:
-        super().__init__("; ".join(f"{n}: {m}" for n, m in problems))
-        self.problems = problems
+        super().__init__("; ".join(f"parameter {n!r} {m}" for n, m in problems))
+        self.problems = list(problems)
 
 
 @dataclass

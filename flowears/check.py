@@ -105,25 +105,31 @@ def _build(node: Node, errors: Collector) -> Block | None:
     try:
         return node.cls(_resolve=resolver, **params)
     except ParamProblems as exc:
-        for name, message in exc.problems:
-            if name in reported:
-                continue
-            where = node.param_pos.get(name, node.pos)
-            decl = node.cls.params.get(name)
-            if decl is None:
-                hint = did_you_mean(name, node.cls.params) or \
-                    f"parameters of {node.type_name}: {', '.join(node.cls.params) or 'none'}"
-                errors.error(f"block {node.id!r} ({node.type_name}): unknown parameter {name!r}", where, hint,
-                             node.chain)
-            else:
-                bounds = decl.bounds_text()
-                hint = f"{name}: {decl.type_name()}" + (f", {bounds}" if bounds else "") + \
-                    (f" — {decl.doc}" if decl.doc else "")
-                errors.error(f"block {node.id!r} ({node.type_name}): parameter {name!r} {message}", where, hint,
-                             node.chain)
+        _report_params(node, exc, errors, reported)
     except (BlockError, ParamError, ValueError) as exc:
         errors.error(f"block {node.id!r} ({node.type_name}): {exc}", node.pos, chain=node.chain)
     return None
+
+
+def _report_params(node: Node, exc: ParamProblems, errors: Collector,
+                   reported: set[str] | frozenset[str] = frozenset()) -> None:
+    """Each ``(name, message)`` of ``exc`` at the position of that parameter (else of the block)."""
+    for name, message in exc.problems:
+        if name in reported:
+            continue
+        where = node.param_pos.get(name, node.pos)
+        decl = node.cls.params.get(name)
+        if decl is None:
+            hint = did_you_mean(name, node.cls.params) or \
+                f"parameters of {node.type_name}: {', '.join(node.cls.params) or 'none'}"
+            errors.error(f"block {node.id!r} ({node.type_name}): unknown parameter {name!r}", where, hint,
+                         node.chain)
+        else:
+            bounds = decl.bounds_text()
+            hint = f"{name}: {decl.type_name()}" + (f", {bounds}" if bounds else "") + \
+                (f" — {decl.doc}" if decl.doc else "")
+            errors.error(f"block {node.id!r} ({node.type_name}): parameter {name!r} {message}", where, hint,
+                         node.chain)
 
 
 def _contains(value: Any, marker: Any) -> bool:
@@ -253,6 +259,9 @@ def _propagate(checked: CheckedGraph, errors: Collector) -> None:
         try:
             derived = block.derive(merged)
             own_sizes = block.sizes(merged)
+        except ParamProblems as exc:  # a parameter that does not fit the stream: at that parameter
+            _report_params(node, exc, errors)
+            continue
         except (BlockError, ValueError, ParamError, OSError) as exc:
             errors.error(f"block {node_id!r} ({node.type_name}): {exc}", node.pos, chain=node.chain)
             continue

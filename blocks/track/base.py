@@ -71,6 +71,25 @@ class TrackerBlock(Block):
                  doc="random seed of this block; default: derived from the graph seed and the block id")
 
     # ---------------------------------------------------------------------------------------------
+    def check_params(self) -> list[tuple[str, str]]:
+        problems = super().check_params()
+        if self.p_false + self.p_new >= 1:  # eq 18: what is left is the prior of a tracked source
+            problems.append(("p_new", f"plus p_false ({self.p_false:g}) must be below 1, leaving a prior for "
+                                      f"the tracked sources; got {self.p_new:g}"))
+        if self.confirm_time > self.probation_time:
+            problems.append(("confirm_time", f"must be <= probation_time ({self.probation_time:g} s), or no "
+                                             f"new track is confirmed before it is dropped; got "
+                                             f"{self.confirm_time:g} s"))
+        if self.delete_time_max < self.delete_time:
+            problems.append(("delete_time_max", f"must be >= delete_time ({self.delete_time:g} s): the "
+                                                f"allowance grows from delete_time to it; got "
+                                                f"{self.delete_time_max:g} s"))
+        return problems
+
+    def derive(self, meta: StreamMeta) -> StreamMeta:
+        self.interval(meta)
+        return meta
+
     def make_bank(self, dt: float, rng: np.random.Generator) -> Any:
         """The per-source filter bank (implemented by each tracking block)."""
         raise NotImplementedError
@@ -108,17 +127,3 @@ class TrackerBlock(Block):
 
     def process(self, potentials: np.ndarray) -> dict[str, np.ndarray]:
         return {"tracks": self._core.run(potentials)}
-
-    # helpers for list parameters -------------------------------------------------------------------
-    def _floats(self, name: str, count: int) -> list[float]:
-        value = getattr(self, name)
-        try:
-            out = [float(v) for v in value]
-        except (TypeError, ValueError):
-            out = []
-        if len(out) != count or not all(math.isfinite(v) for v in out):
-            self._bad(name, f"needs {count} numbers, got {value!r}")
-        return out
-
-    def _bad(self, name: str, message: str) -> None:
-        raise BlockError(f"{self.type_name}: parameter {name} {message}")

@@ -342,7 +342,8 @@ class Kalman(TrackerBlock):
         """Relative CPU per frame (flowears.stages): the two-model (IMM) mode costs about three times one model."""
         return 3.5 if self.still_motion is None else 9.0
 
-    motion = Param(list, default=[0.5, 0.2], doc="alpha (1/s), beta (1/s) of the velocity model")
+    motion = Param(list[float], default=[0.5, 0.2], names=("alpha", "beta"), ge=0, unit="1/s",
+                   doc="damping alpha and excitation beta (> 0) of the velocity model")
     observation_std = Param(float, default=2.0, gt=0, le=90, unit="deg",
                             doc="standard deviation of a potential source around its source")
     observation_mass = Param(float, default=0.0185, gt=0, le=1,
@@ -350,22 +351,24 @@ class Kalman(TrackerBlock):
     spawn_spread = Param(float, default=5.0, gt=0, le=60, unit="deg",
                          doc="position standard deviation of a new filter")
 
-    still_motion = Param(list, default=None,
-                         doc="alpha (1/s), beta (1/s) of a second, still velocity model: interacting multiple "
-                             "models per track (e.g. [0.5, 0.005]); default: off, one model")
+    still_motion = Param(list[float], default=None, names=("alpha", "beta"), ge=0, unit="1/s",
+                         doc="damping alpha and excitation beta (> 0) of a second, still velocity model: "
+                             "interacting multiple models per track (e.g. [0.5, 0.005]); default: off, one model")
     model_switch_rate = Param(float, default=0.005, gt=0, le=100, unit="1/s",
                               doc="Markov switch rate between the motion and still models (with still_motion); low, "
                                   "or the reverberation's wander of a static talker reads as motion")
 
+    def check_params(self) -> list[tuple[str, str]]:
+        problems = super().check_params()
+        for name in ("motion", "still_motion"):
+            value = getattr(self, name)
+            if value is not None and value[1] <= 0:  # a zero excitation freezes the velocity's covariance
+                problems.append((name, f"item 1 (beta) must be > 0 1/s; got {value[1]} 1/s"))
+        return problems
+
     def make_bank(self, dt: float, rng: np.random.Generator) -> KalmanBank:
-        alpha, beta = self._floats("motion", 2)
-        if alpha < 0 or beta <= 0:
-            self._bad("motion", "needs alpha >= 0 and beta > 0")
-        still = None
-        if self.still_motion is not None:
-            still = tuple(self._floats("still_motion", 2))
-            if still[0] < 0 or still[1] <= 0:
-                self._bad("still_motion", "needs alpha >= 0 and beta > 0")
+        alpha, beta = self.motion
+        still = None if self.still_motion is None else tuple(self.still_motion)
         return KalmanBank(dt, alpha=alpha, beta=beta, observation_std=math.radians(self.observation_std),
                           observation_mass=self.observation_mass, spawn_spread=math.radians(self.spawn_spread),
                           still=still, switch_rate=self.model_switch_rate)

@@ -299,12 +299,15 @@ class ParticleFilter(TrackerBlock):
     """
 
     particles = Param(int, default=500, ge=10, le=100000, doc="particles F per tracked source")
-    stationary = Param(list, default=[2.0, 0.04], doc="alpha (1/s), beta (1/s) of the stationary state (Table 1)")
-    constant_velocity = Param(list, default=[0.05, 0.5],
-                              doc="alpha (1/s), beta (1/s) of the constant-velocity state (library value)")
-    excitation = Param(list, default=[0.5, 0.2], doc="alpha (1/s), beta (1/s) of the excitation state (Table 1)")
-    state_ratios = Param(list, default=[0.1, 0.4, 0.5],
-                         doc="share of particles in the stationary, constant-velocity, excitation states")
+    stationary = Param(list[float], default=[2.0, 0.04], names=("alpha", "beta"), ge=0, unit="1/s",
+                       doc="damping alpha and excitation beta of the stationary state (Table 1)")
+    constant_velocity = Param(list[float], default=[0.05, 0.5], names=("alpha", "beta"), ge=0, unit="1/s",
+                              doc="damping alpha and excitation beta of the constant-velocity state (library value)")
+    excitation = Param(list[float], default=[0.5, 0.2], names=("alpha", "beta"), ge=0, unit="1/s",
+                       doc="damping alpha and excitation beta of the excitation state (Table 1)")
+    state_ratios = Param(list[float], default=[0.1, 0.4, 0.5], ge=0,
+                         names=("stationary", "constant_velocity", "excitation"),
+                         doc="share of particles in each motion state (normalised; their sum must be > 0)")
     state_switch_rate = Param(float, default=2.8, ge=0, unit="1/s",
                               doc="rate at which a particle redraws its motion state")
     spawn_spread = Param(float, default=5.0, gt=0, le=60, unit="deg",
@@ -319,21 +322,19 @@ class ParticleFilter(TrackerBlock):
         """Relative CPU per frame (flowears.stages): about 5 for 500 particles, the bookkeeping 1 of it."""
         return 1.0 + 4.0 * self.particles / 500
 
+    def check_params(self) -> list[tuple[str, str]]:
+        problems = super().check_params()
+        if sum(self.state_ratios) <= 0:
+            problems.append(("state_ratios", f"needs a positive sum, got {self.state_ratios!r}: no particle "
+                                             "would have a motion state"))
+        return problems
+
     def make_bank(self, dt: float, rng: np.random.Generator) -> ParticleBank:
-        motion = [self._pair("stationary"), self._pair("constant_velocity"), self._pair("excitation")]
-        ratios = self._floats("state_ratios", 3)
-        if min(ratios) < 0 or sum(ratios) <= 0:
-            self._bad("state_ratios", "needs three shares >= 0 with a positive sum")
+        motion = [self.stationary, self.constant_velocity, self.excitation]
         return ParticleBank(self.particles, dt, alpha=[m[0] for m in motion], beta=[m[1] for m in motion],
-                            ratios=ratios, switch_rate=self.state_switch_rate,
+                            ratios=list(self.state_ratios), switch_rate=self.state_switch_rate,
                             spawn_spread=math.radians(self.spawn_spread),
                             resample_threshold=self.resample_threshold, tail=self.likelihood_tail, rng=rng)
-
-    def _pair(self, name: str) -> list[float]:
-        alpha, beta = self._floats(name, 2)
-        if alpha < 0 or beta < 0:
-            self._bad(name, "alpha and beta must be >= 0")
-        return [alpha, beta]
 
 
 __all__ = ["ParticleFilter", "ParticleBank", "likelihood_kernel", "make_particle_tracker"]
