@@ -19,10 +19,11 @@ from __future__ import annotations
 import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
-from flowears.block import Block, BlockError, RunContext
+from flowears.block import Block, BlockError, RunContext, StreamMeta
 from flowears.params import Param
 from flowears.ports import In, Out, Potentials, Spectra, Weights
 
+from .checks import band_problems, check_band, check_geometry, own_array_size
 from .grid import dot3, icosphere, refine_on_sphere
 from .planar import fold_to_side, planar_normal
 from .srp_phat import array_for_run, band_bins, check_stream, probabilities, stream_array
@@ -137,7 +138,7 @@ class Music(Block):
     array = Param(MicArray, default=None, doc="microphone geometry; default: the array carried by the stream")
     count = Param(int, default=4, ge=1, le=16, bind="Q", doc="potential sources per frame (Q)")
     e_t = Param(float, default=0.07, gt=0, doc="energy threshold of eq 6, same scale as loc.SrpPhat")
-    probabilities = Param(list, default=[0.3, 0.16, 0.03],
+    probabilities = Param(list[float], default=[0.3, 0.16, 0.03], ge=0, le=1,
                           doc="eq 6 probabilities of q = 1, 2, 3...; later ones 0.01")
     f_low = Param(float, default=100.0, ge=0, unit="Hz", doc="lowest frequency used")
     f_high = Param(float, default=4000.0, gt=0, unit="Hz", doc="highest frequency used (clipped to Nyquist)")
@@ -147,10 +148,17 @@ class Music(Block):
     window = Param(float, default=0.1, gt=0, unit="s", doc="time constant of the correlation matrices")
     speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
 
-    def derive(self, meta):
+    def check_params(self) -> list[tuple[str, str]]:
+        return band_problems(self)
+
+    def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
-        stream_array(self, meta)
+        check_geometry(self, stream_array(self, meta), meta)
+        check_band(self, meta)
         return meta
+
+    def sizes(self, meta: StreamMeta) -> dict[str, int]:
+        return own_array_size(self)
 
     def start(self, ctx: RunContext) -> None:
         self.ctx = ctx
@@ -164,7 +172,7 @@ class Music(Block):
                                      self.speed_of_sound)
         except ValueError as exc:
             raise BlockError(f"{self.type_name}: {exc}") from None
-        self._later = tuple(float(v) for v in self.probabilities)
+        self._later = tuple(self.probabilities)
         self._normal = planar_normal(arr.positions)
 
     def reset(self) -> None:

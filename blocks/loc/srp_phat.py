@@ -43,15 +43,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
-from flowears.block import Block, BlockError, RunContext, StreamMeta
+from flowears.block import Block, BlockError, ParamProblems, RunContext, StreamMeta
 from flowears.params import Param
 from flowears.ports import In, Out, Potentials, Spectra, Weights
 
+from .checks import band_problems, check_band, check_geometry, own_array_size
 from .grid import Hierarchy, dot3, hierarchy, icosphere, tangent_basis
 from .planar import fold_to_side, planar_normal
 
 EPS = 1e-20
-CHUNK = 16  # frames per matrix product: fixed shapes keep results bit-identical whatever the batch
 DEFAULT_PROBABILITIES = (0.3, 0.16, 0.03)  # eq 6, q = 1, 2, 3
 LATER_PROBABILITY = 0.01  # q >= 4 (the reference library's value)
 MIN_LAGS = 64  # lags across the delay range at least: interpolation error stays small on small arrays
@@ -389,26 +389,13 @@ def correlations(cr: np.ndarray, ci: np.ndarray, tables: SrpTables) -> np.ndarra
         ``(T, P, L)`` float32.
     """
     p, t, kb = cr.shape
-    lags = tables.lags
     cos_t, sin_t = tables.transform[:kb], tables.transform[kb:]
-    out = np.empty((t, p, lags), dtype=np.float32)
-    re = np.zeros((p, CHUNK, kb), dtype=np.float32)
-    im = np.zeros((p, CHUNK, kb), dtype=np.float32)
-    r = np.empty((p * CHUNK, lags), dtype=np.float32)
-    r2 = np.empty((p * CHUNK, lags), dtype=np.float32)
-    # chunk by chunk, so that every matrix product has the same shape whatever the batch (BLAS may round
-    # differently for other shapes) and the working set stays in cache
-    for t0 in range(0, t, CHUNK):
-        n = min(CHUNK, t - t0)
-        if n < CHUNK:
-            re[:, n:] = 0
-            im[:, n:] = 0
-        re[:, :n] = cr[:, t0:t0 + n]
-        im[:, :n] = ci[:, t0:t0 + n]
-        np.matmul(re.reshape(p * CHUNK, kb), cos_t, out=r)
-        np.matmul(im.reshape(p * CHUNK, kb), sin_t, out=r2)
-        r += r2
-        out[t0:t0 + n] = r.reshape(p, CHUNK, lags)[:, :n].transpose(1, 0, 2)
+    # one (P, Kb) @ (Kb, L) product per frame (numpy's stacked matmul calls BLAS once per frame): a frame's
+    # rows then sit at the same place of a product of the same shape whatever the batch.  Stacking frames
+    # into one taller product does not give that: BLAS kernels work in tiles of rows, and a row at another
+    # offset of a tile can be summed in another order (measured with OpenBLAS's Haswell kernels).
+    out = np.matmul(np.ascontiguousarray(cr.transpose(1, 0, 2)), cos_t)
+    out += np.matmul(np.ascontiguousarray(ci.transpose(1, 0, 2)), sin_t)
     return out
 
 
@@ -1173,7 +1160,7 @@ class SrpPhat(Block):
     count = Param(int, default=4, ge=1, le=16, bind="Q", doc="potential sources searched per frame (Q)")
     e_t = Param(float, default=0.0015, gt=0,
                 doc="energy threshold of eq 6 on the normalised scale (ManyEars' 600 is 0.068; see the docs)")
-    probabilities = Param(list, default=[0.3, 0.16, 0.03],
+    probabilities = Param(list[float], default=[0.3, 0.16, 0.03], ge=0, le=1,
                           doc="eq 6 probabilities of q = 1, 2, 3...; later ones 0.01")
     f_low = Param(float, default=100.0, ge=0, unit="Hz", doc="lowest frequency used")
     f_high = Param(float, default=4000.0, gt=0, unit="Hz", doc="highest frequency used (clipped to Nyquist)")
@@ -1206,26 +1193,43 @@ class SrpPhat(Block):
                             doc="steer to spherical waves from this distance from the microphones' centroid "
                                 "(near-field model: the search, refinement and removal); null: plane waves")
 
+    def check_params(self) -> list[tuple[str, str]]:
+        problems = band_problems(self)
+        if self.removal == "projection" and self.smoothing:
+            problems.append(("removal", f"'projection' works on single frames: set smoothing to 0 (it is "
+                                        f"{self.smoothing:g} s), or use removal 'clean'"))
+        return problems
+
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
-        self._check_distance(stream_array(self, meta))
+        arr = stream_array(self, meta)
+        check_geometry(self, arr, meta)
+        check_band(self, meta)
+        self._check_distance(arr)
+        if self.smoothing and meta.frame_rate is None:
+            raise ParamProblems([("smoothing", "is a time, but the stream has no hop and sample rate: set it "
+                                               "to 0 or connect a source that gives them")])
         return meta
 
+    def sizes(self, meta: StreamMeta) -> dict[str, int]:
+        return own_array_size(self)
+
     def _check_distance(self, arr: MicArray) -> None:
-        """A :class:`BlockError` if ``source_distance`` would put the sources inside the array."""
+        """:class:`ParamProblems` if ``source_distance`` would put the sources inside the array."""
         if self.source_distance is None:
             return
         reach = float(np.linalg.norm(arr.positions - arr.positions.mean(axis=0), axis=1).max())
         if self.source_distance <= reach:
-            raise BlockError(f"{self.type_name}: source_distance {self.source_distance:g} m puts the sources "
-                             f"inside the array {arr.name} (its microphones reach {reach:.2f} m from their "
-                             "centroid); give the talkers' distance, or null for plane waves")
+            raise ParamProblems([("source_distance", f"{self.source_distance:g} m puts the sources inside the "
+                                                     f"array {arr.name} (its microphones reach {reach:.2f} m "
+                                                     "from their centroid); give the talkers' distance, or "
+                                                     "null for plane waves")])
 
     def start(self, ctx: RunContext) -> None:
+        # the parameters were checked against the stream in derive, which the checker ran
         self.ctx = ctx
         meta = ctx.meta
         arr = array_for_run(self, ctx)
-        self._check_distance(arr)
         try:
             self._tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.f_low,
                                        self.f_high, self.level, self.coarse_level, self.oversample,
@@ -1233,14 +1237,9 @@ class SrpPhat(Block):
                                        self.source_distance)
         except ValueError as exc:
             raise BlockError(f"{self.type_name}: {exc}") from None
-        self._later = tuple(float(v) for v in self.probabilities)
+        self._later = tuple(self.probabilities)
         self._normal = planar_normal(arr.positions)  # planar arrays: report the listening side only
-        rate = meta.frame_rate
-        if self.smoothing and rate is None:
-            raise BlockError(f"{self.type_name}: smoothing is a time, but the stream has no hop and sample rate")
-        alpha = float(np.exp(-1.0 / (rate * self.smoothing))) if self.smoothing else 0.0
-        if alpha and self.removal == "projection":
-            raise BlockError(f"{self.type_name}: removal 'projection' works on single frames: set smoothing to 0")
+        alpha = float(np.exp(-1.0 / (meta.frame_rate * self.smoothing))) if self.smoothing else 0.0
         self._smoother = CrossSpectrumSmoother(self._tables.pairs.shape[0], self._tables.bins.size, alpha)
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:

@@ -427,5 +427,5 @@ def test_a_source_distance_inside_the_array_is_refused_with_the_reason():
     arr = MicArray.from_param("manyears_robot8")
     meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=arr)
     x = np.ones((1, 8, 513), np.complex64)
-    with pytest.raises(BlockError, match="source_distance 0.3 m puts the sources inside the array"):
+    with pytest.raises(BlockError, match="parameter 'source_distance' 0.3 m puts the sources inside the array"):
         run_block(SrpPhat(source_distance=0.3), {"spectra": x}, meta)
