@@ -202,26 +202,28 @@ class Param:
         return out
 
     # ----------------------------------------------------------------------------------- mappings
+    def _fields_source(self) -> Any:
+        source = self.fields
+        if isinstance(source, str):  # "module:Class", imported on first use (no import cycle at load)
+            module, _, attr = source.partition(":")
+            source = getattr(importlib.import_module(module), attr)
+        return source
+
     def field_params(self) -> dict[str, Param] | None:
         """The allowed keys of a mapping and their declarations (``None``: any key)."""
         if self.fields is None:
             return None
         if self._fields is None:
-            source = self.fields
-            if isinstance(source, str):
-                module, _, attr = source.partition(":")
-                source = getattr(importlib.import_module(module), attr)
+            source = self._fields_source()
             params = source if isinstance(source, Mapping) else source.params
             self._fields = {k: p for k, p in params.items() if k not in self.exclude}
         return self._fields
 
     def fields_owner(self) -> str:
         """What the keys of ``fields`` are the parameters of, for messages."""
-        source = self.fields
-        if isinstance(source, str):
-            return self.fields.partition(":")[2]
+        source = self._fields_source()
         if isinstance(source, Mapping):
-            return "this mapping"
+            return repr(self.name)
         return getattr(source, "type_name", "") or source.__name__
 
     def _convert_dict(self, value: Any, resolve: Any) -> dict:
@@ -251,7 +253,7 @@ class Param:
         from flowears.diagnostics import did_you_mean
 
         if key in self.exclude:
-            return f"key {key!r} is set on the block itself, not here: give {key} directly"
+            return f"key {key!r} is set by the block itself: give {key} as its own parameter, not in {self.name}"
         owner = self.fields_owner()
         hint = did_you_mean(key, fields) or f"keys: {', '.join(fields)}"
         return f"key {key!r} is not a parameter of {owner} ({hint})"

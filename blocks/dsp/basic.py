@@ -25,15 +25,7 @@ class SelectChannels(Block):
 
     samples = In(Samples("M", "H"))
     out = Out(Samples("C", "H"))
-    channels = Param(list, doc="0-based channel indices to keep, e.g. [0, 2]")
-
-    def __init__(self, **values):
-        super().__init__(**values)
-        if not self.channels or not all(isinstance(c, int) and c >= 0 for c in self.channels):
-            from flowears.block import ParamProblems
-
-            raise ParamProblems([("channels", f"needs a non-empty list of channel indices >= 0, "
-                                              f"got {self.channels!r}")])
+    channels = Param(list[int], length=(1, None), ge=0, doc="0-based channel indices to keep, e.g. [0, 2]")
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
         if meta.array is not None:

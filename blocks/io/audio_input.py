@@ -38,7 +38,9 @@ class AudioInput(Source):
     sample_rate = Param(float, default=None, gt=0, nullable=True, unit="Hz",
                         doc="raw files: their rate; devices: the rate to open (default: the profile's)")
     record = Param(str, default=None, nullable=True, output="file", doc="devices: save the raw input to this WAV while running")
-    device_options = Param(dict, default={}, doc="devices: more io.DeviceSource parameters (buffer, profile, ...)")
+    device_options = Param(dict, default={}, fields="flowears.blocks.io.device:DeviceSource",
+                           exclude=("device", "array", "hop", "sample_rate", "record", "duration", "nonfinite"),
+                           doc="devices: more io.DeviceSource parameters (buffer, profile, ...)")
 
     def __init__(self, **values: Any) -> None:
         super().__init__(**values)

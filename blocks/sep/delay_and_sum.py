@@ -53,6 +53,10 @@ class DelayAndSum(Block):
         array_from(self.array, meta, self.type_name)
         return meta
 
+    def sizes(self, meta: StreamMeta) -> dict[str, int]:
+        # M of the block's own array, so that the checker compares it with the spectra's channels
+        return {"M": self.array.count} if self.array is not None else {}
+
     def start(self, ctx: RunContext) -> None:
         meta = ctx.meta
         arr = array_from(self.array, meta, self.type_name)

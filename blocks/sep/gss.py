@@ -323,11 +323,18 @@ class Gss(Block):
         array_from(self.array, meta, self.type_name)
         return meta
 
+    def check_params(self) -> list[tuple[str, str]]:
+        if 4 * self.mu * self.j1_weight > 1.5:  # the relative decorrelation step 4 mu j1_weight diverges above 1.5
+            return [("j1_weight", f"times mu must be at most 0.375, or the decorrelation step is unstable; "
+                                  f"got {self.j1_weight:g} x {self.mu:g} = {self.mu * self.j1_weight:g}")]
+        return []
+
+    def sizes(self, meta: StreamMeta) -> dict[str, int]:
+        # M of the block's own array, so that the checker compares it with the spectra's channels
+        return {"M": self.array.count} if self.array is not None else {}
+
     def start(self, ctx: RunContext) -> None:
         meta = ctx.meta
-        if 4 * self.mu * self.j1_weight > 1.5:
-            raise BlockError(f"{self.type_name}: mu * j1_weight = {self.mu * self.j1_weight:g} makes the "
-                             "decorrelation step unstable; keep it at most 0.375")
         arr = array_from(self.array, meta, self.type_name)
         m, k = ctx.sizes["M"], ctx.sizes["K"]
         if arr.count != m:
