@@ -27,6 +27,7 @@ def block_text(cls: type[Block]) -> str:
     lines = [f"{cls.type_name}", "", inspect.getdoc(cls) or "(no documentation)", ""]
     # one column for every name of the block, so that long parameter names do not push their row out of line
     w = max([14, *(len(n) for n in (*cls.inputs, *cls.outputs, *cls.params))])
+    tw = max([9, *(len(d.type_name()) for d in cls.params.values())])  # list[float] and the like
     for title, ports in (("inputs", cls.inputs), ("outputs", cls.outputs)):
         lines.append(f"{title}:")
         if not ports:
@@ -52,7 +53,7 @@ def block_text(cls: type[Block]) -> str:
             extra.append(f"sets {decl.bind}")
         if decl.tunable:
             extra.append("tunable")
-        lines.append(f"  {name:<{w}} {decl.type_name():<9} = {_default_text(decl)}{unit}"
+        lines.append(f"  {name:<{w}} {decl.type_name():<{tw}} = {_default_text(decl)}{unit}"
                      + (f"  ({'; '.join(extra)})" if extra else ""))
         if decl.doc:
             lines.append(f"  {'':<{w}} {decl.doc}")
@@ -91,21 +92,60 @@ def reference_markdown() -> str:
     return "\n".join(out)
 
 
-def _param_schema(decl: Param) -> dict[str, Any]:
-    types = {int: "integer", float: "number", str: "string", bool: "boolean", list: "array", dict: "object"}
-    schema: dict[str, Any] = {"description": decl.doc + (f" [{decl.unit}]" if decl.unit else "")}
-    t = types.get(decl.type)
-    if t:
-        # A value may also be a ${arg} substitution, which is a string.
-        schema["anyOf"] = [{"type": t}, {"type": "string", "pattern": r"\$\{"}]
-        if decl.nullable or decl.default is None:
-            schema["anyOf"].append({"type": "null"})
+_JSON_TYPES = {int: "integer", float: "number", str: "string", bool: "boolean", list: "array", dict: "object"}
+_SUBSTITUTION = {"type": "string", "pattern": r"\$\{"}  # a value may also be a ${arg}, which is a string
+
+
+def _value_schema(decl: Param) -> dict[str, Any] | None:
+    """The schema of a value that fits ``decl`` (None when JSON cannot say: e.g. an array file)."""
+    t = _JSON_TYPES.get(decl.container or decl.type)
+    if t is None:
+        return None
+    schema: dict[str, Any] = {"type": t}
+    if decl.container is list:
+        lo, hi = decl.length_range()
+        if decl.item is not None:
+            schema["items"] = _inner_schema(decl.item)
+        if lo is not None:
+            schema["minItems"] = lo
+        if hi is not None:
+            schema["maxItems"] = hi
+        return schema
+    if decl.container is dict:
+        fields = decl.field_params()
+        if fields is not None:
+            schema["properties"] = {k: _inner_schema(p) for k, p in fields.items()}
+            schema["additionalProperties"] = False
+        elif decl.item is not None:
+            schema["additionalProperties"] = _inner_schema(decl.item)
+        return schema
     if decl.choices is not None:
         schema["enum"] = list(decl.choices)
     for key, bound in (("minimum", decl.ge), ("exclusiveMinimum", decl.gt), ("maximum", decl.le),
                        ("exclusiveMaximum", decl.lt)):
         if bound is not None:
-            schema.setdefault("anyOf", [{}])[0][key] = bound
+            schema[key] = bound
+    return schema
+
+
+def _inner_schema(decl: Param) -> dict[str, Any]:
+    """An item or field value: its schema, a substitution, or null where the declaration allows it."""
+    value = _value_schema(decl)
+    if value is None:
+        return {}
+    options = [value, _SUBSTITUTION] + ([{"type": "null"}] if decl.nullable or decl.default is None else [])
+    return {"anyOf": options}
+
+
+def _param_schema(decl: Param) -> dict[str, Any]:
+    schema: dict[str, Any] = {"description": decl.doc + (f" [{decl.unit}]" if decl.unit else "")}
+    value = _value_schema(decl)
+    if value is not None:
+        schema["anyOf"] = [value, _SUBSTITUTION]
+        if decl.nullable or decl.default is None:
+            schema["anyOf"].append({"type": "null"})
+    elif decl.choices is not None:
+        schema["enum"] = list(decl.choices)
     if not decl.required:
         schema["default"] = decl.default
     return schema
