@@ -25,7 +25,7 @@ from typing import Any
 
 from flowears.diagnostics import Collector, GraphError, Pos, did_you_mean
 from flowears.registry import UnknownBlockType, resolve
-from flowears.yamlpos import YList, YMap, key_pos_of, load_yaml, pos_of
+from flowears.yamlpos import TextFileError, YList, YMap, key_pos_of, load_yaml, pos_of, read_text
 
 FORMAT_VERSION = 1
 TOP_KEYS = ("flowears", "doc", "args", "blocks", "connect", "ports", "seed")
@@ -117,10 +117,10 @@ class _Loader:
         file = Path(file)
         shown = _display(file)
         try:
-            text = file.read_text()
-        except OSError as exc:
-            self.errors.error(f"cannot read graph file {shown}: {exc.strerror}", chain[0] if chain else None,
-                              chain=chain[1:])
+            text = read_text(Path(shown), "graph file")
+        except TextFileError as exc:  # missing, a folder, an audio file, not UTF-8: say which
+            pos = Pos(shown, exc.line, exc.col) if exc.line else chain[0] if chain else None
+            self.errors.error(str(exc), pos, exc.hint, chain=chain if exc.line else chain[1:])
             return None
         try:
             data = load_yaml(text, shown)
