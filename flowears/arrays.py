@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,8 +13,66 @@ import yaml
 
 from flowears.params import ParamError
 from flowears.paths import find_data_file
+from flowears.yamlpos import TextFileError, read_text, safe_load
 
 SPEED_OF_SOUND = 343.0  # m/s, the reference implementation's value
+MIN_SPACING = 1e-3      # m: two microphones closer than this are one position written twice
+MAX_COORDINATE = 1e3    # m: beyond this the numbers are not metres (and distances overflow)
+
+
+def _kind(value: Any) -> str:
+    return {dict: "mapping", list: "list", str: "string", bool: "boolean", type(None): "null"}.get(
+        type(value), type(value).__name__)
+
+
+def check_positions(rows: Any) -> np.ndarray:
+    """Microphone positions as an ``(M, 3)`` float64 array in metres, or a ``ValueError`` saying which is wrong.
+
+    Parameters
+    ----------
+    rows : list
+        ``M >= 2`` entries ``[x, y, z]`` of numbers (metres).
+
+    Raises
+    ------
+    ValueError
+        Naming the microphone (counted from 0): not three numbers, a NaN or infinite coordinate, one
+        beyond :data:`MAX_COORDINATE`, or two microphones closer than :data:`MIN_SPACING`.
+    """
+    if not isinstance(rows, list):
+        raise ValueError(f"needs a list of [x, y, z] positions in metres, got a {_kind(rows)}")
+    for i, m in enumerate(rows):
+        if not (isinstance(m, list) and len(m) == 3):
+            raise ValueError(f"microphone {i} (counting from 0) must be [x, y, z] in metres, got {m!r}")
+        for axis, v in zip("xyz", m):
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                hint = ""
+                if isinstance(v, str):
+                    try:
+                        float(v)
+                        hint = " (a number in quotes is a string: remove the quotes)"
+                    except ValueError:
+                        hint = " (write a plain number, e.g. 0.05 or 5e-2, without a unit)"
+                raise ValueError(f"microphone {i} (counting from 0): {axis} = {v!r} is not a number in "
+                                 f"metres{hint}")
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"microphone {i} (counting from 0): {axis} = {v} is not a finite number; "
+                                 f"give its position in metres")
+            if abs(v) > MAX_COORDINATE:  # ints too: a YAML integer may be too large for a float
+                shown = f"{v:g}" if isinstance(v, float) or abs(v) < 10 ** 15 else f"a {len(str(v))}-digit number"
+                raise ValueError(f"microphone {i} (counting from 0): {axis} = {shown} is beyond "
+                                 f"±{MAX_COORDINATE:g} m; positions are in metres (divide millimetres by 1000)")
+    if len(rows) < 2:
+        raise ValueError(f"an array needs at least 2 microphones, found {len(rows)}")
+    pos = np.asarray(rows, dtype=np.float64)
+    d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1))
+    d[np.tril_indices(len(pos))] = np.inf
+    i, j = np.unravel_index(np.argmin(d), d.shape)
+    if d[i, j] < MIN_SPACING:
+        raise ValueError(f"microphones {i} and {j} (counting from 0) are {d[i, j] * 1e3:.2f} mm apart, closer "
+                         f"than {MIN_SPACING * 1e3:g} mm: one position written twice? give each microphone "
+                         f"its own position")
+    return pos
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,34 +115,51 @@ class MicArray:
     def load(cls, path: str | Path) -> MicArray:
         """Read a geometry file.
 
-        The file is YAML with ``microphones:`` a list of ``[x, y, z]`` in metres
-        (or mappings with ``position:``), and optional ``name``, ``doc``.
+        The file is YAML (UTF-8; YAML 1.2 numbers such as ``1e-3`` allowed) with
+        ``microphones:`` a list of ``[x, y, z]`` in metres (or mappings with
+        ``position:``), and optional ``name``, ``doc``.
 
         Raises
         ------
         ValueError
-            With the file name and what is wrong in it.
+            With the file name, the microphone index (from 0) and what is wrong.
         """
         path = Path(path)
         try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise ValueError(f"{path}: cannot read array file: {exc.strerror}") from None
+            text = read_text(path, "array file", audio_hint="give the array's geometry file "
+                             "(hardware/arrays/NAME.yaml), and the audio file as the graph's input")
+        except TextFileError as exc:
+            where = f"{path}:{exc.line}:{exc.col}: " if exc.line else ""
+            raise ValueError(f"{where}{exc}" + (f"; {exc.hint}" if exc.hint else "")) from None
+        try:
+            data = safe_load(text)
         except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid YAML: {exc}") from None
-        if not isinstance(data, dict) or "microphones" not in data:
-            raise ValueError(f"{path}: an array file needs a 'microphones:' list of [x, y, z] in metres")
+            mark = getattr(exc, "problem_mark", None)
+            where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
+            problem = getattr(exc, "problem", None) or "syntax error"
+            raise ValueError(f"{where}: not valid YAML ({problem}); check indentation, colons and "
+                             f"brackets there") from None
+        need = "an array file is a mapping with 'microphones:', a list of [x, y, z] in metres"
+        if data is None:
+            raise ValueError(f"{path}: the file is empty; {need}")
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: holds a {_kind(data)}; {need}")
+        if "microphones" not in data:
+            raise ValueError(f"{path}: no 'microphones:' key (keys: {', '.join(map(str, data)) or 'none'}); "
+                             f"{need}")
         mics = data["microphones"]
-        rows = []
-        for i, m in enumerate(mics if isinstance(mics, list) else []):
-            if isinstance(m, dict):
-                m = m.get("position")
-            if not (isinstance(m, list) and len(m) == 3 and all(isinstance(v, int | float) for v in m)):
-                raise ValueError(f"{path}: microphone {i} must be [x, y, z] in metres, got {m!r}")
-            rows.append([float(v) for v in m])
-        if len(rows) < 2:
-            raise ValueError(f"{path}: an array needs at least 2 microphones, found {len(rows)}")
-        pos = np.asarray(rows, dtype=np.float64)
+        if not isinstance(mics, list):
+            raise ValueError(f"{path}: 'microphones:' is a {_kind(mics)}; it must be a list of [x, y, z] "
+                             f"in metres")
+        for i, m in enumerate(mics):
+            if isinstance(m, dict) and "position" not in m:
+                raise ValueError(f"{path}: microphone {i} (counting from 0) is a mapping without 'position: "
+                                 f"[x, y, z]' (keys: {', '.join(map(str, m)) or 'none'})")
+        rows = [m["position"] if isinstance(m, dict) else m for m in mics]
+        try:
+            pos = check_positions(rows)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
         return cls(str(data.get("name", path.stem)), pos, path, str(data.get("doc", "")))
 
     @classmethod
@@ -93,12 +169,9 @@ class MicArray:
             return value
         if isinstance(value, list):
             try:
-                pos = np.asarray(value, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise ParamError("needs a list of [x, y, z] positions in metres") from None
-            if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] < 2:
-                raise ParamError(f"needs at least 2 positions [x, y, z], got shape {pos.shape}")
-            return cls("inline", pos)
+                return cls("inline", check_positions(value))
+            except ValueError as exc:
+                raise ParamError(f"inline positions: {exc}") from None
         if not isinstance(value, str):
             raise ParamError(f"needs an array file path or a list of positions, got {value!r}")
         candidates = [value]
@@ -106,7 +179,7 @@ class MicArray:
             candidates.append(f"hardware/arrays/{value}.yaml")
         for cand in candidates:
             path = resolve(cand) if resolve else find_data_file(cand)
-            if path is not None and Path(path).is_file():
+            if path is not None and Path(path).exists():
                 try:
                     return cls.load(path)
                 except ValueError as exc:
