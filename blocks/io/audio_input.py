@@ -9,6 +9,7 @@ import numpy as np
 from flowears.arrays import MicArray
 from flowears.block import RunContext, Source, StreamMeta
 from flowears.blocks.io.file_source import FORMATS, FileSource
+from flowears.blocks.io.nonfinite import nonfinite_param
 from flowears.params import Param
 from flowears.ports import Out, Samples
 
@@ -25,7 +26,8 @@ class AudioInput(Source):
     ``input`` is a file path (WAV, FLAC, ManyEars raw), ``demo``, or a device spec
     (``device:NAME``, ``profile:NAME``, ``alsa:PCM``, ``hw:C,D``... see docs/devices.md).
     Files run as fast as they can; devices run live, with the real-time report.
-    It behaves exactly as ``io.FileSource`` or ``io.DeviceSource`` would.
+    It behaves exactly as ``io.FileSource`` or ``io.DeviceSource`` would, NaN and
+    infinite samples included (``nonfinite``).
     """
 
     samples = Out(Samples("M", "H"))
@@ -37,10 +39,12 @@ class AudioInput(Source):
     channels = Param(int, default=None, ge=1, le=256, nullable=True, doc="files: channel count of a raw file")
     sample_rate = Param(float, default=None, gt=0, nullable=True, unit="Hz",
                         doc="raw files: their rate; devices: the rate to open (default: the profile's)")
-    record = Param(str, default=None, nullable=True, output="file", doc="devices: save the raw input to this WAV while running")
+    record = Param(str, default=None, nullable=True, output="file",
+                   doc="devices: save the raw input to this WAV while running")
     device_options = Param(dict, default={}, fields="flowears.blocks.io.device:DeviceSource",
                            exclude=("device", "array", "hop", "sample_rate", "record", "duration", "nonfinite"),
                            doc="devices: more io.DeviceSource parameters (buffer, profile, ...)")
+    nonfinite = nonfinite_param()
 
     def __init__(self, **values: Any) -> None:
         super().__init__(**values)
@@ -49,13 +53,13 @@ class AudioInput(Source):
             from flowears.blocks.io.device import DeviceSource
 
             extra = {k: v for k, v in (("sample_rate", self.sample_rate), ("record", self.record),
-                                       ("duration", self.duration)) if v is not None}
+                                       ("duration", self.duration), ("nonfinite", self.nonfinite)) if v is not None}
             self.inner: Source = DeviceSource(_resolve=resolve, device=self.input, array=self.array, hop=self.hop,
-                                              **extra, **self.device_options)
+                                              **{**extra, **self.device_options})
         else:
             self.inner = FileSource(_resolve=resolve, path=self.input, array=self.array, hop=self.hop,
                                     duration=self.duration, format=self.format, channels=self.channels,
-                                    sample_rate=self.sample_rate)
+                                    sample_rate=self.sample_rate, nonfinite=self.nonfinite)
         self.live = bool(getattr(self.inner, "live", False))
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
@@ -79,6 +83,16 @@ class AudioInput(Source):
     @property
     def samples_read(self) -> int:
         return self.inner.samples_read
+
+    @property
+    def repaired_samples(self) -> int:
+        """Non-finite samples set to 0 so far (``nonfinite: zero``)."""
+        return self.inner.repaired_samples
+
+    @property
+    def input_warnings(self) -> list[str]:
+        """What is wrong with the input without stopping the run (files only; a truncated data chunk...)."""
+        return list(getattr(self.inner, "input_warnings", []))
 
     def status(self) -> dict:
         return self.inner.status() if hasattr(self.inner, "status") else {}

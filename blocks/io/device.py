@@ -19,6 +19,7 @@ import numpy as np
 
 from flowears.arrays import MicArray
 from flowears.block import Block, BlockError, RunContext, Source, StreamMeta
+from flowears.blocks.io.nonfinite import FiniteGuard, nonfinite_param
 from flowears.devices import (
     FORMATS,
     DeviceError,
@@ -228,6 +229,7 @@ class DeviceSource(Source):
     record = Param(str, default=None, nullable=True, output="file", doc="save the input the graph receives to this WAV")
     stall_timeout = Param(float, default=2.0, gt=0, unit="s", doc="end the run when the device delivers "
                           "nothing for this long")
+    nonfinite = nonfinite_param()
 
     # --------------------------------------------------------------- checks
     def _get_plan(self) -> Plan:
@@ -259,6 +261,7 @@ class DeviceSource(Source):
         self._tmp = np.zeros((0, plan.mics), np.float32)
         self._log = EventLog()
         self._samples_read = 0
+        self._guard = FiniteGuard(self.nonfinite, plan.rate)
         self._captured = 0          # frames the device delivered (accepted or dropped)
         self._limit = int(round(self.duration * plan.rate)) if self.duration is not None else None
         self._end_reason: str | None = None
@@ -376,10 +379,23 @@ class DeviceSource(Source):
         real = min(avail, t * hop)
         out = np.zeros((t * hop, ring._buf.shape[1]), np.float32)
         ring.read(real, out)
+        try:  # a float driver may deliver NaN or inf; checked here, in the main thread, not in the callback
+            self._guard.check(out[:real], self._samples_read, f"device {self._plan_used.found.describe()}",
+                              f"--set {self.ctx.block_id if self.ctx else 'src'}.nonfinite=zero")
+        except BlockError:
+            if self._wav is not None:
+                self._wav.write(out[:real])  # the recording keeps what the device delivered
+            raise
         if self._wav is not None:
             self._wav.write(out[:real])
         self._samples_read += real
         return {"samples": np.ascontiguousarray(out.reshape(t, hop, -1).transpose(0, 2, 1))}
+
+    @property
+    def repaired_samples(self) -> int:
+        """Non-finite captured samples set to 0 so far (``nonfinite: zero``)."""
+        guard = getattr(self, "_guard", None)
+        return guard.repaired if guard is not None else 0
 
     def status(self) -> dict[str, Any]:
         """Counters of the live stream, for the live report and the end of the run.
