@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import signal
 import sys
 import textwrap
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -49,19 +51,34 @@ def _add_graph_options(p: argparse.ArgumentParser) -> None:
 
 def cmd_run(ns: argparse.Namespace) -> int:
     from flowears import api
+    from flowears.outputs import OutputError, PlannedOutput, planned_outputs, prepare_run_folder, run_inputs
+    from flowears.runinfo import RunRecord
     from flowears.scheduler import RunError
 
+    if ns.seconds is not None and not ns.seconds > 0:  # before anything is read or written
+        return _usage(f"--seconds {ns.seconds:g}: give a duration above 0 seconds, or leave it out to run "
+                      f"the whole input")
     args, sets = _pairs(ns.arg, "-a"), _pairs(ns.sets, "--set")
     if ns.record:
         sets.update(_record_sets(ns.graph, args, sets, ns.record))
     checked = api.load(ns.graph, args, sets)
     outdir = Path(ns.outdir) if ns.outdir else Path("out") / Path(ns.graph).stem
-    tap_file = ns.tap_file or (outdir / "taps.npz" if ns.tap else None)
+    tap_file = Path(ns.tap_file) if ns.tap_file else (outdir / "taps.npz" if ns.tap else None)
+    outputs = planned_outputs(checked, outdir)
+    if tap_file is not None:
+        outputs.append(PlannedOutput("(run)", "--tap-file", Path(tap_file).resolve(), "file", None))
+    try:
+        prepare_run_folder(outdir, outputs, run_inputs(checked), overwrite=ns.overwrite)
+    except OutputError as exc:
+        print(f"flowears: error: {exc}", file=sys.stderr)
+        return 2
     max_frames = None
     if ns.seconds is not None:
         src = checked.out_specs[checked.sources[0]]
         meta = next(iter(src.values())).meta
-        max_frames = int(ns.seconds * meta.sample_rate / meta.hop)
+        max_frames = max(1, int(ns.seconds * meta.sample_rate / meta.hop))
+    record = RunRecord(outdir, ns.graph, args, sets, checked)
+    record.started()
     if not ns.quiet:
         print(f"flowears: running {ns.graph}; outputs in {outdir}/", file=sys.stderr)
     try:
@@ -69,9 +86,13 @@ def cmd_run(ns: argparse.Namespace) -> int:
                          progress=None if not ns.quiet else False, tap_file=tap_file, max_frames=max_frames,
                          processes=ns.processes)
     except RunError as exc:
+        record.failed(str(exc))
         print(f"flowears: error: {exc}", file=sys.stderr)
         return 1
-    _write_run_json(outdir, ns.graph, args, sets, checked, result)
+    except BaseException as exc:
+        record.failed(f"{type(exc).__name__}: {exc}")
+        raise
+    record.finished(result)
     if ns.profile:
         print(result.profile_table())
     if not ns.quiet:
@@ -84,7 +105,12 @@ def cmd_run(ns: argparse.Namespace) -> int:
               file=sys.stderr)
         if tap_file:
             print(f"flowears: taps saved to {tap_file}", file=sys.stderr)
-    return 130 if result.interrupted else 0
+    return 128 + int(result.stop_signal) if result.interrupted else 0
+
+
+def _usage(message: str) -> int:
+    print(f"flowears: error: {message}", file=sys.stderr)
+    return 2
 
 
 def _record_sets(graph: str, args: dict, sets: dict, record: str) -> dict:
@@ -99,37 +125,15 @@ def _record_sets(graph: str, args: dict, sets: dict, record: str) -> dict:
     return {f"{b}.record": record for b in devices}
 
 
-def _write_run_json(outdir: Path, graph: str, args: dict, sets: dict, checked: Any, result: Any) -> None:
-    src = checked.out_specs[checked.sources[0]]
-    meta = next(iter(src.values())).meta
-    stft = [s.meta for specs in checked.out_specs.values() for s in specs.values() if s.meta.frame_length]
-    info = {"graph": str(graph), "args": {k: str(v) for k, v in args.items()},
-            "sets": {k: str(v) for k, v in sets.items()},
-            "input": _input_of(checked), "sample_rate": meta.sample_rate,
-            "hop": meta.hop, "frame_length": stft[0].frame_length if stft else None,
-            "duration": result.audio_seconds, "wall_seconds": result.wall_seconds,
-            "real_time_factor": result.real_time_factor, "interrupted": result.interrupted,
-            "live": result.live}
-    outdir.mkdir(parents=True, exist_ok=True)
-    (outdir / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
-
-
-def _input_of(checked: Any) -> str:
-    """The input file of the run (resolved, e.g. the demo's cached recording), else the input argument."""
-    for b in checked.sources:
-        try:
-            path = getattr(checked.blocks[b], "input_file", None)
-        except Exception:  # a source that cannot say: fall back on the argument
-            path = None
-        if path:
-            return str(Path(path).resolve())
-    return str(checked.graph.arg_values.get("input", ""))
-
-
 def cmd_check(ns: argparse.Namespace) -> int:
     from flowears import api
+    from flowears.diagnostics import Collector
+    from flowears.outputs import check_outputs
 
     checked = api.load(ns.graph, _pairs(ns.arg, "-a"), _pairs(ns.sets, "--set"))
+    errors = Collector()
+    check_outputs(checked, Path(ns.outdir) if ns.outdir else Path("out") / Path(ns.graph).stem, errors)
+    errors.raise_if_any()
     n, e = len(checked.blocks), len(checked.graph.edges)
     print(f"{ns.graph}: ok ({n} blocks, {e} connections)")
     if ns.verbose:
@@ -202,15 +206,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a graph", description=textwrap.dedent("""\
         Run a graph file. A file input runs as fast as it can with a progress bar (on a terminal);
-        a sound-card input runs live with a real-time report. Ctrl-C stops cleanly: every output
-        file is complete. Relative output paths of the graph go to the output folder (-o)."""))
+        a sound-card input runs live with a real-time report. Ctrl-C, SIGTERM and SIGHUP stop
+        cleanly: every output file is complete, run.json says "interrupted", and the exit code is
+        128 + the signal's number. Relative output paths of the graph go to the output folder (-o),
+        which must be new, empty, or (with --overwrite) an earlier run's folder."""))
     _add_graph_options(p)
-    p.add_argument("-o", "--outdir", help="output folder (default: out/<graph name>)")
+    p.add_argument("-o", "--outdir", help="output folder (default: out/<graph name>); a folder holding an "
+                                           "earlier run is refused unless --overwrite")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the earlier run in the output folder (the folder is emptied first) and "
+                        "existing outputs outside it")
     p.add_argument("--tap", action="append", metavar="BLOCK.PORT",
                    help="record a port's frames to the taps file (repeatable)")
     p.add_argument("--tap-file", help="where to save taps (default: OUTDIR/taps.npz)")
-    p.add_argument("--batch", type=int, default=64, help="frames per block call for files (default 64)")
-    p.add_argument("--processes", type=int, metavar="N",
+    p.add_argument("--batch", type=_positive_int, default=64,
+                   help="frames per block call for files (default 64)")
+    p.add_argument("--processes", type=_positive_int, metavar="N",
                    help="pipeline stages for file inputs, one process each; results do not depend on it "
                         "(default: one per core, at most 4; live runs use one unless given)")
     p.add_argument("--profile", action="store_true", help="print time per block and the real-time factor")
@@ -220,8 +231,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("check", help="check a graph without running it",
-                       description="Load, expand and type-check a graph; report every problem with file:line:col.")
+                       description="Load, expand and type-check a graph; report every problem with file:line:col, "
+                                   "outputs that cannot be written or would overwrite an input included.")
     _add_graph_options(p)
+    p.add_argument("-o", "--outdir", help="the output folder the run would use (default: out/<graph name>)")
     p.add_argument("-v", "--verbose", action="store_true", help="print every port's resolved type")
     p.set_defaults(func=cmd_check)
 
@@ -258,6 +271,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"needs a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"needs a number of at least 1, got {value}")
+    return value
+
+
+class SignalExit(KeyboardInterrupt):
+    """SIGTERM or SIGHUP outside a run's loop: unwinds like Ctrl-C (files closed), exit 128 + the signal."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_signal_exit(signum: int, frame: Any) -> None:
+    raise SignalExit(signum)
+
+
 def _unavailable(name: str, exc: ImportError):
     def run(ns: argparse.Namespace) -> int:
         print(f"flowears: error: the '{name}' command cannot load: {exc}\n"
@@ -273,14 +308,28 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(ns, "func", None):
         parser.print_help()
         return 0
+    saved = {}
+    if threading.current_thread() is threading.main_thread():
+        # a run's loop handles these itself (finishing the batch); elsewhere they unwind like Ctrl-C
+        saved = {getattr(signal, name): signal.signal(getattr(signal, name), _raise_signal_exit)
+                 for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name)}
+    try:
+        return _main(ns)
+    finally:
+        for signum, handler in saved.items():
+            signal.signal(signum, handler)
+
+
+def _main(ns: argparse.Namespace) -> int:
     try:
         return int(ns.func(ns) or 0)
     except GraphError as exc:
         print(exc.format(), file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("flowears: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"flowears: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + int(signum)
     except BrokenPipeError:
         return 0
     except Exception as exc:

@@ -6,8 +6,9 @@ process per core (:mod:`flowears.stages`); each block still sees its batches in
 order, so results do not depend on the process count.  Live runs use one process.
 At the end of input it feeds zero frames until the longest processing delay has
 drained, so sinks can write every input sample, and then stops every block.
-Ctrl-C finishes the current batch and stops the same way, so every output file is
-complete and valid.
+Ctrl-C (SIGINT), SIGTERM (``kill``, systemd, ``docker stop``, a ROS launch) and SIGHUP (a closed
+terminal) all finish the current batch and stop the same way, so every output file is complete and
+valid; a second signal stops at once (the files are still closed).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from flowears.progress import LiveMonitor, Progress
 from flowears.stages import BatchHeader, CorePinning, StagePlan, StageProcess, fork_available, plan_stages, send
 
 LIVE_CATCH_UP = 16  # hops a live source may hand over at once when processing fell behind
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
 
 
 class RunError(RuntimeError):
@@ -72,7 +74,9 @@ class RunResult:
     profile : dict of str to BlockProfile
         Time per block; ``"(scheduler)"`` holds the scheduler's own time.
     interrupted : bool
-        Whether Ctrl-C ended the run.
+        Whether a signal (Ctrl-C, SIGTERM, SIGHUP) ended the run.
+    stop_signal : int or None
+        That signal's number (the command exits with 128 + it).
     live : dict or None
         The real-time report of a live run (per-hop times, latency, source status).
     """
@@ -84,6 +88,7 @@ class RunResult:
     wall_seconds: float = 0.0
     profile: dict[str, BlockProfile] = field(default_factory=dict)
     interrupted: bool = False
+    stop_signal: int | None = None
     live: dict | None = None
     sample_rate: float | None = None
     setup_seconds: float = 0.0
@@ -91,8 +96,8 @@ class RunResult:
 
     @property
     def real_time_factor(self) -> float:
-        """Wall-clock seconds per second of input (below 1: faster than real time)."""
-        return self.wall_seconds / self.audio_seconds if self.audio_seconds else math.inf
+        """Wall-clock seconds per second of input (below 1: faster than real time; NaN without input)."""
+        return self.wall_seconds / self.audio_seconds if self.audio_seconds else math.nan
 
     def profile_table(self) -> str:
         """The ``--profile`` table: time per block, share and real-time factor."""
@@ -144,6 +149,7 @@ class Scheduler:
             raise RunError(f"batch must be at least 1, got {self.opt.batch}")
         self.clock = Clock()
         self._interrupt = False
+        self._signal: int | None = None
         self._taps = self._resolve_taps(self.opt.taps)
         self.sources = [b for b in checked.order if isinstance(checked.blocks[b], Source)]
         self.workers = [b for b in checked.order if b not in self.sources]
@@ -193,12 +199,13 @@ class Scheduler:
         return out
 
     # ---------------------------------------------------------------- signals
-    def _on_sigint(self, signum: int, frame: Any) -> None:
+    def _on_signal(self, signum: int, frame: Any) -> None:
         if self._interrupt:
             raise KeyboardInterrupt
-        self._interrupt = True
-        print("\nflowears: interrupted; finishing the current batch and closing outputs "
-              "(Ctrl-C again to stop at once)", file=sys.stderr)
+        self._interrupt, self._signal = True, signum
+        name = signal.Signals(signum).name
+        print(f"\nflowears: interrupted ({name}); finishing the current batch and closing outputs "
+              f"(a second {'Ctrl-C' if name == 'SIGINT' else name} stops at once)", file=sys.stderr)
 
     # ------------------------------------------------------------------- run
     def _start_block(self, b: str, report: Any) -> None:
@@ -256,9 +263,9 @@ class Scheduler:
         stages: list[StageProcess] = []
         first = None
         started: list[str] = []
-        old_handler = None
+        old_handlers = {}
         if threading.current_thread() is threading.main_thread():
-            old_handler = signal.signal(signal.SIGINT, self._on_sigint)
+            old_handlers = {signum: signal.signal(signum, self._on_signal) for signum in STOP_SIGNALS}
         t_setup = time.perf_counter()
         t_start = t_setup
         self._drain = self.drain_frames
@@ -292,8 +299,12 @@ class Scheduler:
         except BaseException as exc:
             failure = exc
         finally:
-            if old_handler is not None:
-                signal.signal(signal.SIGINT, old_handler)
+            result.stop_signal = self._signal if result.interrupted else None
+            if result.interrupted and result.stop_signal is None:
+                result.stop_signal = signal.SIGINT
+            # a signal now must not cut the closing of the files short: it is noted and stops at the end
+            for signum in old_handlers:
+                signal.signal(signum, self._on_late_signal)
             errors = []
             stage_error = None
             if first is not None:
@@ -331,11 +342,18 @@ class Scheduler:
                 result.live = monitor.final(self._reporters())
             if errors:
                 print("flowears: " + "\n".join(errors), file=sys.stderr)
+            for signum, handler in old_handlers.items():
+                signal.signal(signum, handler)
         if failure is not None:
             raise failure
         if stage_error is not None:
             raise RunError(stage_error)
         return result
+
+    def _on_late_signal(self, signum: int, frame: Any) -> None:
+        self._signal = self._signal or signum
+        print(f"\nflowears: {signal.Signals(signum).name} while closing the outputs; closing them first",
+              file=sys.stderr)
 
     def _stage_step(self, b: str, outputs: dict, header: BatchHeader) -> None:
         """One block on one batch inside a forked stage (timed there)."""

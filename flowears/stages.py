@@ -12,11 +12,15 @@ are bit-identical to one process.
 
 A stage's blocks are started in the process that runs them (files are opened there) and stopped
 there, also after an error or Ctrl-C, so every output file ends complete.  Forked stages ignore
-SIGINT: the main process decides when input stops, drains the pipeline and sends the end.
+SIGINT, SIGTERM and SIGHUP (a terminal or a service manager may send them to the whole process group):
+the main process decides when input stops, drains the pipeline and sends the end.  A stage never
+outlives the main process: the kernel sends it SIGUSR1 when its parent dies, however it died (even
+SIGKILL), and the stage then stops its blocks, so their files end complete, and exits.
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
 import pickle
@@ -31,6 +35,32 @@ from typing import Any
 import numpy as np
 
 Arrays = dict[tuple[str, str], np.ndarray]
+
+PR_SET_PDEATHSIG = 1   # prctl option (linux/prctl.h)
+
+
+class ParentDied(Exception):
+    """Raised in a stage's process when the main process is gone (the parent-death signal)."""
+
+
+def _on_parent_death(signum: int, frame: Any) -> None:
+    raise ParentDied
+
+
+def die_with_parent(parent: int) -> None:
+    """Ask the kernel for SIGUSR1 when this process's parent dies (Linux), and handle it.
+
+    ``parent`` is the pid the child was forked from: if it is already gone by now, the signal would never
+    come, so the stage stops at once.
+    """
+    signal.signal(signal.SIGUSR1, _on_parent_death)
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGUSR1, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the pipe's end of file still stops the stage
+        pass
+    if os.getppid() != parent:
+        raise ParentDied
 
 
 def partition(costs: list[float], parts: int) -> list[int]:
@@ -170,6 +200,7 @@ class StageProcess:
 
     def launch(self) -> None:
         """Fork the stage's process; the parent keeps only the ends it reads."""
+        self._parent = os.getpid()
         self.process.start()
         self.results_send.close()
         self.inbox.close()
@@ -178,13 +209,38 @@ class StageProcess:
 
     # --------------------------------------------------------------- in the child
     def _main(self) -> None:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the main process handles Ctrl-C and sends the end
-        if self.cpu is not None:
-            os.sched_setaffinity(0, {self.cpu})
+        # the main process handles Ctrl-C and termination, and sends the end down the pipeline
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(signum, signal.SIG_IGN)
         report = StageReport(taps={t: [] for t in self.taps})
         mine = self.plan.blocks[self.index]
         started: list[str] = []
         profile: dict[str, list[float]] = {b: [0.0, 0] for b in mine}
+        try:
+            die_with_parent(self._parent)
+            if self.cpu is not None:
+                os.sched_setaffinity(0, {self.cpu})
+            self._run(report, mine, started, profile)
+        except ParentDied:
+            report.error = "the main process died"
+        finally:
+            signal.signal(signal.SIGUSR1, signal.SIG_IGN)   # closing the files must not be cut short
+            for b in started:
+                try:
+                    self.stop_block(b)
+                except Exception as exc:  # keep closing the others: each file must end valid
+                    report.stop_errors.append(f"block {b!r} failed to stop: {exc}")
+        report.profile = {b: (s, int(c)) for b, (s, c) in profile.items()}
+        if report.error:
+            report.taps = {}
+        try:
+            self.results_send.send(("done", report))
+            self.results_send.close()
+        except OSError:  # nobody is left to read the report
+            pass
+
+    def _run(self, report: StageReport, mine: list[str], started: list[str], profile: dict) -> None:
+        """Start this stage's blocks, then run them on every batch until the end, an abort or an error."""
         failed = False
         try:
             for b in mine:
@@ -229,16 +285,6 @@ class StageProcess:
             self._send_on(("batch", header, {key: outputs[key[0]][key[1]] for key in forward}))
             if self.report_hops and not header.finished_input:
                 self.results_send.send(("hop", header.n, time.perf_counter() - t_batch))
-        for b in started:
-            try:
-                self.stop_block(b)
-            except Exception as exc:  # keep closing the others: each file must end valid
-                report.stop_errors.append(f"block {b!r} failed to stop: {exc}")
-        report.profile = {b: (s, int(c)) for b, (s, c) in profile.items()}
-        if failed:
-            report.taps = {}
-        self.results_send.send(("done", report))
-        self.results_send.close()
 
     def _send_on(self, message: tuple) -> None:
         if self.outbox is not None:

@@ -19,18 +19,64 @@ from flowears.ports import AnyType, In, Samples, SourceAudio, Tracks
 SUBTYPES = ("FLOAT", "PCM_16", "PCM_24", "PCM_32")
 
 
-SFC_SET_ADD_PEAK_CHUNK = 0x1050   # libsndfile command (sndfile.h)
+SFC_SET_ADD_PEAK_CHUNK = 0x1050   # libsndfile commands (sndfile.h)
+SFC_UPDATE_HEADER_NOW = 0x1060
+HEADER_EVERY = 1.0     # seconds of audio between header updates: a killed run loses at most this much
+FSYNC_EVERY = 10.0     # seconds of audio between writes to the disk itself (power loss)
 
 
-def _open_wav(path: Path, rate: float, channels: int, subtype: str) -> sf.SoundFile:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        f = sf.SoundFile(str(path), "w", samplerate=int(round(rate)), channels=channels,
-                         subtype=subtype, format="WAV")
-    except (sf.LibsndfileError, RuntimeError, OSError) as exc:
-        raise BlockError(f"cannot write {path}: {exc}") from None
-    _no_peak_chunk(f)
-    return f
+class GrowingWav:
+    """A WAV file being written whose header is brought up to date every second of audio.
+
+    libsndfile writes the sizes into the header only when the file is closed; a process killed
+    before that (SIGKILL, the OOM killer, a power cut) would leave a header that says 0 frames, and
+    readers would see an empty file.  Here the header is rewritten every ``HEADER_EVERY`` seconds of
+    audio (a seek and 44 bytes) and the file is synced to disk every ``FSYNC_EVERY`` seconds, so at
+    most the last second is lost to a kill.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+    rate : float
+        Hz.
+    channels : int
+    subtype : str
+        libsndfile sample format (``"FLOAT"``, ``"PCM_16"``...).
+    """
+
+    def __init__(self, path: Path, rate: float, channels: int, subtype: str) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.file = sf.SoundFile(str(path), "w", samplerate=int(round(rate)), channels=channels,
+                                     subtype=subtype, format="WAV")
+        except (sf.LibsndfileError, RuntimeError, OSError) as exc:
+            raise BlockError(f"cannot write {path}: {exc}") from None
+        _no_peak_chunk(self.file)
+        self.path = path
+        self._header_every = max(1, int(rate * HEADER_EVERY))
+        self._fsync_every = max(1, int(rate * FSYNC_EVERY))
+        self._since_header = self._since_fsync = 0
+
+    def write(self, samples: np.ndarray) -> None:
+        """Append ``(n,)`` or ``(n, channels)`` samples."""
+        self.file.write(samples)
+        self._since_header += len(samples)
+        if self._since_header >= self._header_every:
+            self.sync()
+
+    def sync(self) -> None:
+        """Write the header's sizes now (and the data to disk when ``FSYNC_EVERY`` has passed)."""
+        lib, ffi = getattr(sf, "_snd", None), getattr(sf, "_ffi", None)
+        if lib is not None and ffi is not None and hasattr(lib, "sf_command"):
+            lib.sf_command(self.file._file, SFC_UPDATE_HEADER_NOW, ffi.NULL, 0)
+        self._since_fsync += self._since_header
+        self._since_header = 0
+        if self._since_fsync >= self._fsync_every:
+            self.file.flush()   # libsndfile's sf_write_sync: fsync
+            self._since_fsync = 0
+
+    def close(self) -> None:
+        self.file.close()
 
 
 def _no_peak_chunk(f: sf.SoundFile) -> None:
@@ -53,8 +99,8 @@ def _prepare(samples: np.ndarray, subtype: str) -> np.ndarray:
 class WavSink(Block):
     """Writes a sample stream to a WAV file aligned with the input (the processing delay removed).
 
-    The header is rewritten when the run stops (also on Ctrl-C), so the file is
-    always complete and valid.
+    The header is brought up to date every second of audio and when the run stops (also on a
+    signal), so the file is valid at any moment: a killed run loses at most the last second.
     """
 
     samples = In(Samples("C", "H"))
@@ -64,7 +110,7 @@ class WavSink(Block):
 
     def start(self, ctx: RunContext) -> None:
         meta = ctx.meta
-        self._file = _open_wav(ctx.output_path(self.path), meta.sample_rate, ctx.sizes["C"], self.subtype)
+        self._file = GrowingWav(ctx.output_path(self.path), meta.sample_rate, ctx.sizes["C"], self.subtype)
         self._align = Aligner(meta.delay if self.align else 0, ctx.clock)
 
     def process(self, samples: np.ndarray) -> dict:
@@ -84,7 +130,8 @@ class SourceWavs(Block):
     """Writes one mono WAV per track id (``dir/source_<id>.wav``), each as long as the input.
 
     A file starts when its id first appears and is zero where that source is
-    not tracked, so every file lines up with the input timeline.
+    not tracked, so every file lines up with the input timeline.  Headers are brought up
+    to date every second of audio, so a killed run leaves every file readable.
     """
 
     cost = 0.3  # relative CPU per frame, for flowears.stages
@@ -99,14 +146,14 @@ class SourceWavs(Block):
         self._dir.mkdir(parents=True, exist_ok=True)
         self._rate = ctx.inputs["audio"].sample_rate
         self._align = Aligner(ctx.inputs["audio"].delay, ctx.clock)
-        self._files: dict[int, sf.SoundFile] = {}
+        self._files: dict[int, GrowingWav] = {}
         self._written: dict[int, int] = {}
         self._end = 0
 
-    def _file(self, sid: int, start: int) -> sf.SoundFile:
+    def _file(self, sid: int, start: int) -> GrowingWav:
         f = self._files.get(sid)
         if f is None:
-            f = _open_wav(self._dir / f"source_{sid}.wav", self._rate, 1, self.subtype)
+            f = GrowingWav(self._dir / f"source_{sid}.wav", self._rate, 1, self.subtype)
             self._files[sid], self._written[sid] = f, 0
             self._pad(sid, start)
         return f
