@@ -160,11 +160,11 @@ def graph_run(a: dict) -> dict:
     if a.get("kill"):  # end the device's server once audio flows: [pid, seconds of audio recorded first]
         threading.Thread(target=_kill_when_recorded, args=(*a["kill"], Path(a["out"]) / "rec.wav"),
                          daemon=True).start()
-    if a.get("interrupt"):  # Ctrl-C (SIGINT to this process) after this many seconds of audio
+    if a.get("interrupt"):  # Ctrl-C (or a.signal) to this process after this many seconds of audio
         import os
 
         threading.Thread(target=_kill_when_recorded, args=(os.getpid(), a["interrupt"],
-                         Path(a["out"]) / "rec.wav", "SIGINT"), daemon=True).start()
+                         Path(a["out"]) / "rec.wav", a.get("signal", "SIGINT")), daemon=True).start()
     t0 = time.perf_counter()
     player = Player(np.load(a["play"])["x"]) if a.get("play") else None
     try:

@@ -219,3 +219,39 @@ def test_ctrl_c_ends_a_live_run_with_every_file_complete(jack_server, tmp_path):
     # The scheduler stops at once on Ctrl-C, without draining the STFT's one-hop delay.
     assert len(rec) - 512 <= len(out) <= len(rec)
     np.testing.assert_allclose(out, rec[:len(out)], atol=1e-5)
+
+
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGHUP"])
+def test_sigterm_and_sighup_end_a_live_run_like_ctrl_c(jack_server, tmp_path, signal_name):
+    got = run_scenario("graph_run", {"graph": str(HERE / "live_capture.yaml"), "args": {"duration": 30.0},
+                                     "interrupt": 0.5, "signal": signal_name, "out": str(tmp_path)}, jack_server.env)
+    assert got["interrupted"] and got["wall"] < 10
+    assert f"interrupted ({signal_name}); finishing the current batch" in got["_stderr"]
+    mic = got["live"]["sources"]["mic"]
+    assert mic["end_reason"] == "the run stopped"
+    rec, out = sf.info(tmp_path / "rec.wav"), sf.info(tmp_path / "out.wav")
+    assert rec.frames == mic["frames_read"] >= 0.5 * RATE and rec.frames - 512 <= out.frames <= rec.frames
+
+
+def test_a_killed_live_run_leaves_readable_recordings(jack_server, tmp_path):
+    """SIGKILL (the OOM killer, a power cut): the recording and the output lose at most about a second."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "flowears.cli", "run", str(HERE / "live_capture.yaml"),
+                             "-a", "duration=30", "-o", str(tmp_path / "o"), "-q"], env=jack_server.env,
+                            stderr=subprocess.PIPE, cwd=str(HERE))
+    rec = tmp_path / "o" / "rec.wav"
+    deadline = time.time() + 30
+    while time.time() < deadline and (not rec.exists() or rec.stat().st_size < 80 + 3.0 * RATE * 8 * 4):
+        assert proc.poll() is None, proc.stderr.read().decode()
+        time.sleep(0.02)
+    written = (rec.stat().st_size - 80) // (8 * 4)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=10)
+    got = sf.info(str(rec))
+    assert written - RATE <= got.frames and sf.read(rec)[0].shape == (got.frames, 8)
+    out = sf.info(str(tmp_path / "o" / "out.wav"))
+    assert written - 2 * RATE <= out.frames <= got.frames + 2 * RATE
