@@ -38,15 +38,15 @@ def check_band(block: Block, meta: StreamMeta) -> None:
     fs, n = meta.sample_rate, meta.frame_length
     nyquist = fs / 2
     where = meta.origins.get("sample_rate")
-    rate = f"{fs:g} Hz" + (f" ({where})" if where else "")
+    rate = f"{fs:g} Hz" + (f", from {where}" if where else "")
     if block.f_low >= nyquist:
         raise ParamProblems([("f_low", f"must be below the Nyquist frequency {nyquist:g} Hz of the stream "
                                        f"(sample rate {rate}); got {block.f_low:g} Hz")])
     k = np.arange(n // 2 + 1) * fs / n
     if not np.any((k >= block.f_low) & (k <= min(block.f_high, nyquist)) & (k > 0)):
-        raise ParamProblems([("f_low", f"to f_high ({block.f_low:g}-{block.f_high:g} Hz) holds no frequency "
-                                       f"bin: bins are {fs / n:g} Hz apart (sample rate {rate}, frame "
-                                       f"{n}); widen the band")])
+        raise ParamProblems([("f_low", f"leaves no frequency bin below f_high: the band {block.f_low:g}-"
+                                       f"{block.f_high:g} Hz falls between two bins, {fs / n:g} Hz apart "
+                                       f"(sample rate {rate}; frame {n}); widen the band")])
 
 
 def array_label(arr: MicArray) -> str:
@@ -65,13 +65,13 @@ def check_geometry(block: Block, arr: MicArray, meta: StreamMeta) -> None:
     if arr.count >= 3 and s.size >= 2 and s[1] > COLLINEAR_TOLERANCE * max(1.0, np.sqrt(arr.count)):
         return
     what = f"has only {arr.count} microphones" if arr.count < 3 else f"has its {arr.count} microphones on one line"
-    message = (f"the array {array_label(arr)} {what}: a full-sphere search cannot tell apart the directions "
-               "on a cone around the line through them (they give the same delays), and this block offers no "
-               "ring grid; use an array with 3 or more microphones not all on one line")
+    why = (f"{array_label(arr)} {what}: a full-sphere search cannot tell apart the directions on a cone around "
+           "the line through them (they give the same delays), and this block offers no ring grid; use an array "
+           "with 3 or more microphones not all on one line")
     if block.array is not None:
-        raise ParamProblems([("array", message)])
+        raise ParamProblems([("array", why)])
     origin = meta.origins.get("array")
-    raise BlockError(f"{block.type_name}: {message}" + (f" (the stream's array, from {origin})" if origin else ""))
+    raise BlockError(f"the array {why}" + (f" (the stream's array, from {origin})" if origin else ""))
 
 
 def own_array_size(block: Block) -> dict[str, int]:
