@@ -54,6 +54,14 @@ def input_of(checked: Any) -> str:
     return str(checked.graph.arg_values.get("input", ""))
 
 
+def _source_warnings(block: Any) -> list[str]:
+    """What a source found wrong with its input without stopping (e.g. a truncated data chunk)."""
+    try:
+        return list(getattr(block, "input_warnings", None) or [])
+    except Exception:  # a source that cannot tell: its own error comes when it starts
+        return []
+
+
 class RunRecord:
     """The ``run.json`` of one run in ``run_dir``.
 
@@ -81,6 +89,9 @@ class RunRecord:
             "sample_rate": meta.sample_rate, "hop": meta.hop,
             "frame_length": stft[0].frame_length if stft else None,
         }
+        warnings = [w for b in checked.sources for w in _source_warnings(checked.blocks[b])]
+        if warnings:
+            self.info["warnings"] = warnings
 
     def started(self) -> None:
         """Write the record of a run that has begun."""

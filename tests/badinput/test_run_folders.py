@@ -214,3 +214,26 @@ def test_a_tap_file_over_the_input_is_refused(here, capsys):
     assert err == (f"flowears: error: (run).--tap-file ({here / 'in.wav'}) is the input of 'src'; writing it "
                    f"would destroy the file being read — write the output elsewhere\n")
     assert (here / "in.wav").read_bytes() == before
+
+
+def test_run_json_records_repaired_samples_and_input_warnings(here, capsys):
+    x, rate = sf.read(here / "in.wav", dtype="float32")
+    x[100, 1] = float("nan")
+    x[200:202, 0] = float("inf")
+    sf.write(str(here / "bad.wav"), x, rate, subtype="FLOAT")
+    with open(here / "bad.wav", "r+b") as f:       # an interrupted recording: the last 0.1 s never written
+        f.truncate((here / "bad.wav").stat().st_size - int(0.1 * rate) * 2 * 4)
+    (here / "g.yaml").write_text(textwrap.dedent("""\
+        flowears: 1
+        blocks:
+          src: {type: io.FileSource, path: bad.wav, hop: 128, nonfinite: zero}
+          out: {type: io.WavSink, path: out.wav}
+        connect:
+          - src -> out
+        """))
+    assert run(capsys, "g.yaml", "-o", "o", "-q")[0] == 0
+    info = json.loads((here / "o" / "run.json").read_text())
+    assert info["status"] == "complete" and info["repaired_samples"] == {"src": 3}
+    assert len(info["warnings"]) == 1 and "truncated" in info["warnings"][0]
+    y, _ = sf.read(here / "o" / "out.wav", dtype="float32")
+    assert y.shape == (x.shape[0] - int(0.1 * rate), 2) and y[100, 1] == 0 and (y[200:202, 0] == 0).all()
