@@ -13,7 +13,7 @@ import yaml
 
 from flowears.params import ParamError
 from flowears.paths import find_data_file
-from flowears.yamlpos import TextFileError, read_text, safe_load
+from flowears.yamlpos import TextFileError, display_path, read_text, safe_load
 
 SPEED_OF_SOUND = 343.0  # m/s, the reference implementation's value
 MIN_SPACING = 1e-3      # m: two microphones closer than this are one position written twice
@@ -125,41 +125,46 @@ class MicArray:
             With the file name, the microphone index (from 0) and what is wrong.
         """
         path = Path(path)
+        shown = display_path(path)
         try:
-            text = read_text(path, "array file", audio_hint="give the array's geometry file "
+            text = read_text(Path(shown), "array file", audio_hint="give the array's geometry file "
                              "(hardware/arrays/NAME.yaml), and the audio file as the graph's input")
         except TextFileError as exc:
-            where = f"{path}:{exc.line}:{exc.col}: " if exc.line else ""
+            where = f"{shown}:{exc.line}:{exc.col}: " if exc.line else ""
             raise ValueError(f"{where}{exc}" + (f"; {exc.hint}" if exc.hint else "")) from None
         try:
             data = safe_load(text)
+        except yaml.reader.ReaderError as exc:
+            before = text[:exc.position]
+            raise ValueError(f"{shown}:{before.count(chr(10)) + 1}:{exc.position - before.rfind(chr(10))}: control "
+                             f"character 0x{exc.character:02X} is not allowed in YAML text") from None
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
-            where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
+            where = f"{shown}:{mark.line + 1}:{mark.column + 1}" if mark else shown
             problem = getattr(exc, "problem", None) or "syntax error"
             raise ValueError(f"{where}: not valid YAML ({problem}); check indentation, colons and "
                              f"brackets there") from None
         need = "an array file is a mapping with 'microphones:', a list of [x, y, z] in metres"
         if data is None:
-            raise ValueError(f"{path}: the file is empty; {need}")
+            raise ValueError(f"{shown}: the file is empty; {need}")
         if not isinstance(data, dict):
-            raise ValueError(f"{path}: holds a {_kind(data)}; {need}")
+            raise ValueError(f"{shown}: holds a {_kind(data)}; {need}")
         if "microphones" not in data:
-            raise ValueError(f"{path}: no 'microphones:' key (keys: {', '.join(map(str, data)) or 'none'}); "
+            raise ValueError(f"{shown}: no 'microphones:' key (keys: {', '.join(map(str, data)) or 'none'}); "
                              f"{need}")
         mics = data["microphones"]
         if not isinstance(mics, list):
-            raise ValueError(f"{path}: 'microphones:' is a {_kind(mics)}; it must be a list of [x, y, z] "
+            raise ValueError(f"{shown}: 'microphones:' is a {_kind(mics)}; it must be a list of [x, y, z] "
                              f"in metres")
         for i, m in enumerate(mics):
             if isinstance(m, dict) and "position" not in m:
-                raise ValueError(f"{path}: microphone {i} (counting from 0) is a mapping without 'position: "
+                raise ValueError(f"{shown}: microphone {i} (counting from 0) is a mapping without 'position: "
                                  f"[x, y, z]' (keys: {', '.join(map(str, m)) or 'none'})")
         rows = [m["position"] if isinstance(m, dict) else m for m in mics]
         try:
             pos = check_positions(rows)
         except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
+            raise ValueError(f"{shown}: {exc}") from None
         return cls(str(data.get("name", path.stem)), pos, path, str(data.get("doc", "")))
 
     @classmethod

@@ -94,6 +94,14 @@ class TextFileError(ValueError):
         self.hint, self.line, self.col = hint, line, col
 
 
+def display_path(path: str | Path) -> str:
+    """A path as messages show it: relative to the working folder when it is inside it."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd()))
+    except (ValueError, OSError):
+        return str(path)
+
+
 def read_text(path: Path, kind: str, suffixes: tuple[str, ...] = (".yaml", ".yml"), audio_hint: str = "") -> str:
     """Read a YAML text file as UTF-8, with messages that say what the path really is.
 
@@ -177,6 +185,14 @@ def _convert(node: yaml.Node, file: str, loader: _Loader) -> Any:
     return loader.construct_object(node, deep=True)
 
 
+def _reader_error(exc: yaml.reader.ReaderError, text: str, file: str) -> Diagnostic:
+    """A control character YAML refuses, at its line and column."""
+    before = text[:exc.position]
+    line, col = before.count("\n") + 1, exc.position - (before.rfind("\n") + 1) + 1
+    return Diagnostic(f"control character 0x{exc.character:02X} is not allowed in YAML text", Pos(file, line, col),
+                      "is this a binary file? a graph file is text; remove the character")
+
+
 def load_yaml(text: str, file: str) -> Any:
     """Parse YAML text into plain values where mappings are :class:`YMap` and lists :class:`YList`.
 
@@ -185,7 +201,10 @@ def load_yaml(text: str, file: str) -> Any:
     GraphError
         With the file, line and column of a syntax error.
     """
-    loader = _Loader(text)
+    try:
+        loader = _Loader(text)  # checks the characters first
+    except yaml.reader.ReaderError as exc:
+        raise GraphError([_reader_error(exc, text, file)]) from None
     try:
         node = loader.get_single_node()
         if node is None:
