@@ -381,7 +381,9 @@ class DeviceSource(Source):
         ring.read(real, out)
         try:  # a float driver may deliver NaN or inf; checked here, in the main thread, not in the callback
             self._guard.check(out[:real], self._samples_read, f"device {self._plan_used.found.describe()}",
-                              f"--set {self.ctx.block_id if self.ctx else 'src'}.nonfinite=zero")
+                              f"--set {self.ctx.block_id if self.ctx else 'src'}.nonfinite=zero",
+                              "the driver or sound server delivered broken samples (format: int16 cannot "
+                              "carry NaN)")
         except BlockError:
             if self._wav is not None:
                 self._wav.write(out[:real])  # the recording keeps what the device delivered

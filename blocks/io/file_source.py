@@ -184,7 +184,9 @@ class FileSource(Source):
                 with sf.SoundFile(_HeaderFixed(path, fixed, STREAMING) if fixed else str(path)) as f:
                     info = (float(f.samplerate), int(f.channels), int(f.frames))
             except (sf.LibsndfileError, RuntimeError, TypeError, ValueError) as exc:
-                raise BlockError(f"{path}: cannot read as audio ({exc}); for ManyEars .raw files set "
+                why = "the file is empty" if path.stat().st_size == 0 else \
+                    str(getattr(exc, "error_string", "") or exc).strip().rstrip(".")
+                raise BlockError(f"{name}: cannot read as audio ({why}); for ManyEars .raw files set "
                                  f"format: raw, channels and sample_rate") from None
             if chunk is not None and chunk.truncated:
                 have = info[2] / info[0]
@@ -255,8 +257,9 @@ class FileSource(Source):
             try:
                 block = self._sf.read(n, dtype="float32", always_2d=True)
             except (sf.LibsndfileError, RuntimeError) as exc:
+                why = str(getattr(exc, "error_string", "") or exc).strip().rstrip(".")
                 raise BlockError(f"{self._name}: reading failed at {self._samples_read / self._guard.rate:.3f} s "
-                                 f"({exc}); the file is damaged or cut short") from None
+                                 f"({why}); the file is damaged or cut short") from None
             n = block.shape[0]
             if n == 0:
                 return None

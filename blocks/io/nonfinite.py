@@ -48,7 +48,9 @@ class FiniteGuard:
     def where(self, index: int, channel: int) -> str:
         return f"channel {channel} (counting from 0) at {index / self.rate:.3f} s (sample {index})"
 
-    def check(self, block: np.ndarray, start: int, what: str, fix: str) -> np.ndarray:
+    def check(self, block: np.ndarray, start: int, what: str, fix: str,
+              cause: str = "the input is damaged (a broken driver, or a tool that wrote NaN). Repair or "
+                           "re-export it") -> np.ndarray:
         """Return ``block`` with no NaN or inf, or raise.
 
         Parameters
@@ -61,6 +63,8 @@ class FiniteGuard:
             The input, for the message (``"rec.wav"``, ``"device hw:1,0"``).
         fix : str
             How to set the parameter, for the message (``"--set src.nonfinite=zero"``).
+        cause : str
+            What probably happened and what to do about it, for the message.
 
         Raises
         ------
@@ -88,8 +92,7 @@ class FiniteGuard:
                 f"{(start + len(block)) / self.rate:.3f} s" if count > 1 else "")
         i = start + row
         raise BlockError(f"{what}: channel {ch} (counting from 0) is {value} at {i / self.rate:.3f} s (sample "
-                         f"{i}{more}); the input is damaged (a broken driver, or a tool that wrote NaN). Repair "
-                         f"or re-export it, or set nonfinite: zero ({fix}) to replace such samples with 0 "
+                         f"{i}{more}); {cause}, or set nonfinite: zero ({fix}) to replace such samples with 0 "
                          f"and count them")
 
     def summary(self, what: str) -> str:
