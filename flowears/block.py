@@ -16,6 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from flowears.groups import Uses
 from flowears.params import REQUIRED, Param, ParamError
 from flowears.ports import In, Out, Port
 
@@ -83,6 +84,7 @@ class Block:
     inputs: ClassVar[dict[str, In]] = {}
     outputs: ClassVar[dict[str, Out]] = {}
     params: ClassVar[dict[str, Param]] = {}
+    groups: ClassVar[dict[str, Uses]] = {}   # parameter groups by attribute name (flowears.groups)
     type_name: ClassVar[str] = ""
     # Relative CPU time per frame at typical settings (a window-and-FFT is about 1): the scheduler
     # balances the pipeline stages of a multi-process run with it (flowears.stages).  Only speed
@@ -93,12 +95,24 @@ class Block:
         super().__init_subclass__(**kwargs)
         ports: list[Port] = []
         params: dict[str, Param] = {}
+        groups: dict[str, Uses] = {}
         for klass in reversed(cls.__mro__):
             for name, value in vars(klass).items():
                 if isinstance(value, Port):
                     ports = [p for p in ports if p.name != name] + [value]
                 elif isinstance(value, Param):
                     params[name] = value
+                elif isinstance(value, Uses):
+                    groups[name] = value
+                    for pname, decl in value.block_params().items():
+                        if pname in params and params[pname].group != name:
+                            raise TypeError(f"{cls.__name__}: parameter {pname!r} of group {name!r} is "
+                                            f"declared twice")
+                        params[pname] = decl
+        cls.groups = groups
+        for pname, decl in params.items():  # group parameters read as the block's own too (self.f_high)
+            if decl.group and not isinstance(cls.__dict__.get(pname), Param):
+                setattr(cls, pname, decl)
         ports.sort(key=lambda p: p.order)
         cls.inputs = {p.name: p for p in ports if isinstance(p, In)}
         cls.outputs = {p.name: p for p in ports if isinstance(p, Out)}
@@ -124,7 +138,10 @@ class Block:
             else:
                 self._param_values[name] = decl.default
         if not problems:  # the cross-checks may read every value: only once each is valid
-            problems = list(self.check_params())
+            self._groups = {name: uses.build(self._param_values) for name, uses in self.groups.items()}
+            problems = [p for group in self._groups.values() for p in group.check()]
+            if not problems:
+                problems = list(self.check_params())
         if problems:
             raise ParamProblems(problems)
         self.ctx: RunContext | None = None
@@ -195,7 +212,14 @@ class Block:
             raise ParamProblems([(name, "unknown parameter")])
         if not decl.tunable:
             raise ParamProblems([(name, "is not tunable while running")])
-        self._param_values[name] = decl.convert(value)
+        values = {**self._param_values, name: decl.convert(value)}
+        if decl.group:
+            group = self.groups[decl.group].build(values)
+            problems = group.check()
+            if problems:
+                raise ParamProblems(problems)
+            self._groups[decl.group] = group
+        self._param_values = values
 
 
 class Source(Block):

@@ -83,6 +83,10 @@ class Param:
         with a ``params`` mapping (a block class), or ``"module:Class"`` for one imported on first use.
     exclude : tuple of str
         Keys of ``fields`` not allowed here (set on the declaring block itself).
+    group : str
+        The parameter group it belongs to (:mod:`flowears.groups`; set by ``Uses``), "" for none.
+    ignored : str
+        Why the block accepts this parameter of a shared group but does not use it ("" when it does).
     """
 
     type: Any
@@ -102,6 +106,8 @@ class Param:
     names: tuple[str, ...] | None = None
     fields: Any = field(default=None, repr=False)
     exclude: tuple[str, ...] = ()
+    group: str = ""
+    ignored: str = ""
     name: str = field(default="", repr=False)
 
     def __post_init__(self) -> None:

@@ -46,18 +46,34 @@ def block_text(cls: type[Block]) -> str:
     lines.append("parameters:")
     if not cls.params:
         lines.append("  (none)")
-    for name, decl in cls.params.items():
-        unit = f" {decl.unit}" if decl.unit else ""
-        extra = [b for b in (decl.bounds_text(),) if b]
-        if decl.bind:
-            extra.append(f"sets {decl.bind}")
-        if decl.tunable:
-            extra.append("tunable")
-        lines.append(f"  {name:<{w}} {decl.type_name():<{tw}} = {_default_text(decl)}{unit}"
-                     + (f"  ({'; '.join(extra)})" if extra else ""))
-        if decl.doc:
-            lines.append(f"  {'':<{w}} {decl.doc}")
+    for heading, params in _by_group(cls):
+        if heading:
+            lines.append(f"  [{heading}]")
+        for name, decl in params.items():
+            unit = f" {decl.unit}" if decl.unit else ""
+            extra = [b for b in (decl.bounds_text(),) if b]
+            if decl.bind:
+                extra.append(f"sets {decl.bind}")
+            if decl.tunable:
+                extra.append("tunable")
+            lines.append(f"  {name:<{w}} {decl.type_name():<{tw}} = {_default_text(decl)}{unit}"
+                         + (f"  ({'; '.join(extra)})" if extra else ""))
+            if decl.doc:
+                lines.append(f"  {'':<{w}} {decl.doc}")
+            if decl.ignored:
+                lines.append(f"  {'':<{w}} not used by {cls.type_name}: {decl.ignored}")
     return "\n".join(lines)
+
+
+def _by_group(cls: type[Block]) -> list[tuple[str, dict[str, Param]]]:
+    """The block's parameters: its own first (heading ""), then each group's under "name: Group doc"."""
+    own = {n: d for n, d in cls.params.items() if not d.group}
+    out: list[tuple[str, dict[str, Param]]] = [("", own)] if own else []
+    for attr, uses in getattr(cls, "groups", {}).items():
+        doc = (inspect.getdoc(uses.group) or "").split("\n")[0]
+        heading = f"{attr}: {uses.group.__name__}" + (f" — {doc}" if doc else "")
+        out.append((heading, {n: d for n, d in cls.params.items() if d.group == attr}))
+    return out
 
 
 def reference_markdown() -> str:
@@ -83,11 +99,15 @@ def reference_markdown() -> str:
         if cls.params:
             out += ["**Parameters**", "", "| name | type | default | unit | bounds | doc |",
                     "| --- | --- | --- | --- | --- | --- |"]
-            for pname, decl in cls.params.items():
-                bounds = decl.bounds_text() + (f"; sets {decl.bind}" if decl.bind else "") + \
-                    ("; tunable" if decl.tunable else "")
-                out.append(f"| `{pname}` | {decl.type_name()} | `{_default_text(decl)}` | {decl.unit} | "
-                           f"{bounds.strip('; ')} | {decl.doc} |")
+            for heading, params in _by_group(cls):
+                if heading:
+                    out.append(f"| *{heading}* | | | | | |")
+                for pname, decl in params.items():
+                    bounds = decl.bounds_text() + (f"; sets {decl.bind}" if decl.bind else "") + \
+                        ("; tunable" if decl.tunable else "")
+                    doc = decl.doc + (f" *Not used by {cls.type_name}: {decl.ignored}*" if decl.ignored else "")
+                    out.append(f"| `{pname}` | {decl.type_name()} | `{_default_text(decl)}` | {decl.unit} | "
+                               f"{bounds.strip('; ')} | {doc} |")
             out.append("")
     return "\n".join(out)
 
