@@ -190,7 +190,9 @@ class FileSource(Source):
                                  f"format: raw, channels and sample_rate") from None
             if chunk is not None and chunk.truncated:
                 have = info[2] / info[0]
-                warnings.append(f"{name}: the header says {chunk.seconds(chunk.declared):.2f} s of audio but "
+                # libsndfile counted the frames in the bytes present: the header's figure at the same rate
+                said = have * chunk.declared / chunk.present if info[2] else chunk.seconds(chunk.declared)
+                warnings.append(f"{name}: the header says {said:.2f} s of audio but "
                                 f"the file holds {have:.2f} s (truncated, e.g. an interrupted recording); "
                                 f"reading the {have:.2f} s present")
             if self.channels is not None and self.channels != info[1]:
