@@ -146,3 +146,16 @@ def json_duration(folder: Path) -> float:
     import json
 
     return json.loads((folder / "run.json").read_text())["duration"]
+
+
+def test_the_installed_command_says_it_without_a_traceback(here):
+    import os
+    import subprocess
+    import sys
+
+    (here / "g.yaml").write_bytes("flowears: 1\n# café\n".encode("latin-1"))
+    proc = subprocess.run([sys.executable, "-m", "flowears.cli", "check", "g.yaml"], capture_output=True, text=True,
+                          cwd=here, env={**os.environ, "PYTHONWARNINGS": "ignore"}, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr == "g.yaml:2:6: error: not UTF-8 text (byte 0xE9 at line 2, column 6)\n" \
+                          "    hint: save the file as UTF-8\n"
