@@ -237,6 +237,13 @@ class Source(Block):
         """Real input samples produced so far (excluding end-of-input padding)."""
         return getattr(self, "_samples_read", 0)
 
+    @property
+    def exhausted(self) -> bool:
+        """Whether the last real sample has been read (a file at its end; default: not known until
+        :meth:`read` returns ``None``).  The scheduler then marks the input finished before the blocks
+        see the last batch, so sinks write no padding past the input's end."""
+        return False
+
 
 class ParamProblems(BlockError):
     """Every bad parameter at once: ``[(name, message)]``.

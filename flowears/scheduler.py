@@ -477,6 +477,8 @@ class Scheduler:
             n = t
             outputs[s] = got
         self.clock.input_samples = self.g.blocks[self.sources[0]].samples_read
+        if all(self.g.blocks[s].exhausted for s in self.sources):
+            self.clock.finished_input = True
         return n
 
     def _checked_outputs(self, b: str, got: Any, n: int | None) -> dict[str, np.ndarray]:

@@ -85,6 +85,10 @@ class AudioInput(Source):
         return self.inner.samples_read
 
     @property
+    def exhausted(self) -> bool:
+        return self.inner.exhausted
+
+    @property
     def repaired_samples(self) -> int:
         """Non-finite samples set to 0 so far (``nonfinite: zero``)."""
         return self.inner.repaired_samples

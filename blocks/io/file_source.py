@@ -248,6 +248,11 @@ class FileSource(Source):
         if ctx.report is not None and self.path == "demo":
             print(f"input: demo recording {path}", file=sys.stderr)
 
+    @property
+    def exhausted(self) -> bool:
+        """Whether the last sample of the file (or of ``duration``) has been read."""
+        return getattr(self, "_frames_total", None) is not None and self._samples_read >= self._frames_total
+
     def read(self, max_frames: int) -> dict[str, np.ndarray] | None:
         left = self._frames_total - self._samples_read
         if left <= 0:

@@ -10,6 +10,7 @@ import json
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 import soundfile as sf
 
@@ -237,3 +238,14 @@ def test_run_json_records_repaired_samples_and_input_warnings(here, capsys):
     assert len(info["warnings"]) == 1 and "truncated" in info["warnings"][0]
     y, _ = sf.read(here / "o" / "out.wav", dtype="float32")
     assert y.shape == (x.shape[0] - int(0.1 * rate), 2) and y[100, 1] == 0 and (y[200:202, 0] == 0).all()
+
+
+@pytest.mark.parametrize("processes", ["1", "2"])
+def test_outputs_end_with_the_input_not_with_its_padded_last_hop(here, capsys, processes):
+    x = (np.random.default_rng(3).standard_normal((8000 + 37, 2)) * 0.1).astype(np.float32)
+    sf.write(str(here / "odd.wav"), x, 16000, subtype="FLOAT")
+    argv = [PASSTHROUGH, "-a", "input=odd.wav", "-a", "frame=512", "-o", "o", "-q", "--processes", processes]
+    assert run(capsys, *argv)[0] == 0
+    y, _ = sf.read(here / "o" / "passthrough.wav", dtype="float32")
+    assert y.shape == x.shape
+    np.testing.assert_allclose(y[512:-512], x[512:-512], atol=1e-5)
