@@ -19,6 +19,27 @@ def write_noise(path: Path, seconds: float, channels: int = 8, rate: int = 48000
     return x
 
 
+def slow_block_source(seconds_per_frame: float) -> str:
+    """Python source of a custom block ``Slow`` that passes samples through, sleeping per frame (for a run
+    slow enough to interrupt in the middle)."""
+    return f'''
+import time
+from flowears import Block, In, Out
+from flowears.ports import Samples
+
+
+class Slow(Block):
+    """Passes samples through, slowly ({seconds_per_frame:g} s a frame)."""
+
+    samples = In(Samples("M", "H"))
+    out = Out(Samples("M", "H"))
+
+    def process(self, samples):
+        time.sleep({seconds_per_frame!r} * samples.shape[0])
+        return {{"out": samples}}
+'''
+
+
 @pytest.fixture
 def noise_wav(tmp_path: Path) -> tuple[Path, np.ndarray]:
     path = tmp_path / "noise8.wav"

@@ -18,27 +18,12 @@ from pathlib import Path
 import pytest
 import soundfile as sf
 
-from tests.conftest import write_noise
+from tests.conftest import slow_block_source, write_noise
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 RATE = 16000
 
-SLOW = '''
-import time
-from flowears import Block, In, Out
-from flowears.ports import Samples
-
-
-class Slow(Block):
-    """Passes samples through, slowly (about 2.5 times real time at 16 kHz and hop 128)."""
-
-    samples = In(Samples("M", "H"))
-    out = Out(Samples("M", "H"))
-
-    def process(self, samples):
-        time.sleep(0.003 * samples.shape[0])
-        return {"out": samples}
-'''
+SLOW = slow_block_source(0.003)  # about 2.5 times real time at 16 kHz and hop 128
 
 GRAPH = """\
 flowears: 1

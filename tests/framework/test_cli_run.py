@@ -14,27 +14,12 @@ from pathlib import Path
 import numpy as np
 import soundfile as sf
 
-from tests.conftest import write_noise
+from tests.conftest import slow_block_source, write_noise
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
-SLOW = '''
-import time
-from flowears import Block, In, Out
-from flowears.ports import Samples
-
-
-class Slow(Block):
-    """Passes samples through, slowly (to interrupt a run in the middle)."""
-
-    samples = In(Samples("M", "H"))
-    out = Out(Samples("M", "H"))
-
-    def process(self, samples):
-        time.sleep(0.01 * samples.shape[0])
-        return {"out": samples}
-'''
+SLOW = slow_block_source(0.01)
 
 
 def flowears(*args: str, cwd: Path, **kw) -> subprocess.CompletedProcess:
