@@ -1,16 +1,46 @@
-"""Short-time Fourier transform and its inverse by overlap-add."""
+"""Short-time Fourier transform and its inverse by overlap-add, each in one block.
+
+The work is done by :mod:`flowears.blocks.dsp.transforms`, which the granular blocks of
+:mod:`flowears.blocks.dsp.granular` call too: one implementation, two packagings.
+"""
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.fft
 
 from flowears.block import Block, BlockError, RunContext, StreamMeta
+from flowears.blocks.dsp.transforms import (
+    CHUNK,
+    frame_stream,
+    irfft_frames,
+    live_rows,
+    overlap_add,
+    rfft_frames,
+    zero_spectrum_is_zero_frame,
+)
 from flowears.blocks.dsp.windows import WINDOWS, analysis_window, synthesis_window
 from flowears.params import Param
 from flowears.ports import In, Out, Samples, SourceAudio, SourceSpectra, Spectra
 
-CHUNK = 8   # frames per FFT call of Stft: its float64 work arrays (M x CHUNK x N) stay in the L2 cache
+
+def framed_meta(meta: StreamMeta, where: str, frame: int, window: str) -> StreamMeta:
+    """The metadata of a stream cut into frames of ``frame`` samples (``dsp.Stft``, ``dsp.Window``)."""
+    hop = meta.hop
+    if hop is None:
+        raise BlockError("the input stream has no hop; connect a source")
+    if frame % hop:
+        raise BlockError(f"frame {frame} is not a multiple of the source's hop {hop} "
+                         f"({meta.origins.get('hop', 'source')}); pick frame = k * hop")
+    return meta.with_(f"{where} frame={frame}", frame_length=frame, window=window)
+
+
+def synthesized_meta(meta: StreamMeta, where: str) -> StreamMeta:
+    """The metadata of the samples overlap-added from frames (``dsp.Istft``, ``dsp.OverlapAdd``).
+
+    The output lags the input by ``N - H`` samples: the last sample of a frame leaves with it, its
+    first one ``N - H`` samples late.  Sinks read the delay to write output aligned with the input.
+    """
+    return meta.with_(where, delay=meta.delay + meta.frame_length - meta.hop)
 
 
 class Stft(Block):
@@ -18,6 +48,8 @@ class Stft(Block):
 
     Frame ``l`` covers input samples ``[(l+1) H - N, (l+1) H)`` (zeros before the
     start), so one spectrum leaves for every hop that arrives: ``X = rfft(w x)``.
+    ``dsp.Window -> dsp.Fft`` gives the same spectra, bit for bit, with the frames on an edge;
+    this block is the same code in one call, 5-20 % cheaper (docs/blocks/dsp.md).
     """
 
     cost = 1.0  # relative CPU per frame (flowears.stages): the unit: window and FFT of every channel
@@ -29,47 +61,24 @@ class Stft(Block):
     window = Param(str, default="power_complementary", choices=WINDOWS, doc="analysis window")
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
-        hop = meta.hop
-        if hop is None:
-            raise BlockError("the input stream has no hop; connect a source")
-        if self.frame % hop:
-            raise BlockError(f"frame {self.frame} is not a multiple of the source's hop {hop} "
-                             f"({meta.origins.get('hop', 'source')}); pick frame = k * hop")
-        where = f"{self.type_name} frame={self.frame}"
-        return meta.with_(where, frame_length=self.frame, window=self.window)
+        return framed_meta(meta, self.type_name, self.frame, self.window)
 
     def sizes(self, meta: StreamMeta) -> dict[str, int]:
         return {"K": self.frame // 2 + 1}
 
     def start(self, ctx: RunContext) -> None:
         hop = ctx.sizes["H"]
-        self._hop = hop
         self._win = analysis_window(self.window, self.frame, hop).astype(np.float32)
         self._buf = np.zeros((ctx.sizes["M"], self.frame - hop), np.float32)
-        self._frames = np.empty((ctx.sizes["M"], CHUNK, self.frame))   # windowed frames, float64
+        self._work = np.empty((ctx.sizes["M"], CHUNK, self.frame))   # windowed frames, float64
 
     def process(self, samples: np.ndarray) -> dict[str, np.ndarray]:
-        t, m, h = samples.shape
-        n = self.frame
-        keep = n - h
+        t, m, _ = samples.shape
         if t == 0:
-            return {"spectra": np.zeros((0, m, n // 2 + 1), np.complex64)}
-        # One contiguous signal of the history plus the new hops, then strided frames over it.
-        signal = np.empty((m, keep + t * h), np.float32)
-        signal[:, :keep] = self._buf
-        signal[:, keep:].reshape(m, t, h)[...] = samples.transpose(1, 0, 2)
-        s0, s1 = signal.strides
-        frames = np.lib.stride_tricks.as_strided(signal, (m, t, n), (s0, h * s1, s1), writeable=False)  # (M, T, N)
-        # The window product rounded to float32 (as X = rfft(w x) of float32 frames), stored as float64: the
-        # double-precision FFT of exactly those values, cast to complex64, is what numpy.fft.rfft gives for
-        # float32 input (it computes in double), about twice as fast.  A few frames at a time, so that the
-        # double-precision arrays stay in the processor's cache.
-        spectra = np.empty((m, t, n // 2 + 1), np.complex64)
-        for lo in range(0, t, CHUNK):
-            hi = min(t, lo + CHUNK)
-            windowed = np.multiply(frames[:, lo:hi], self._win, out=self._frames[:, :hi - lo], dtype=np.float32)
-            np.copyto(spectra[:, lo:hi], scipy.fft.rfft(windowed, axis=-1), casting="same_kind")
-        self._buf = signal[:, signal.shape[1] - keep:].copy()
+            return {"spectra": np.zeros((0, m, self.frame // 2 + 1), np.complex64)}
+        # dsp.Window then dsp.Fft, fused: the window product goes straight into the FFT's work array
+        frames, self._buf = frame_stream(self._buf, samples)
+        spectra = rfft_frames(frames, self._work, self._win)
         # (T, M, K) as a view of (M, T, K) memory, the layout the downstream blocks have always been given
         return {"spectra": spectra.transpose(1, 0, 2)}
 
@@ -79,7 +88,8 @@ class Istft(Block):
 
     With the power-complementary window on both sides the output is the input
     delayed by ``N - H`` samples; the delay is carried in the stream metadata so
-    sinks write output aligned with the input timeline.
+    sinks write output aligned with the input timeline.  ``dsp.Ifft -> dsp.OverlapAdd``
+    gives the same samples, bit for bit, in two steps.
     """
 
     spectra = In(Spectra("C", "K"), doc="spectra of C channels")
@@ -88,7 +98,7 @@ class Istft(Block):
     def derive(self, meta: StreamMeta) -> StreamMeta:
         if meta.frame_length is None or meta.hop is None:
             raise BlockError("the input has no frame length: connect spectra that come from a dsp.Stft")
-        return meta.with_(self.type_name, delay=meta.delay + meta.frame_length - meta.hop)
+        return synthesized_meta(meta, self.type_name)
 
     def sizes(self, meta: StreamMeta) -> dict[str, int]:
         return {"H": int(meta.hop)}
@@ -98,62 +108,24 @@ class Istft(Block):
         n, hop = meta.frame_length, meta.hop
         if ctx.sizes["K"] != n // 2 + 1:
             raise BlockError(f"K = {ctx.sizes['K']} does not match the frame length {n}")
-        self._n, self._hop = n, hop
+        self._n = n
         self._syn = synthesis_window(analysis_window(meta.window or "power_complementary", n, hop), hop)
         self._syn = self._syn.astype(np.float32)
         self._acc = np.zeros((ctx.sizes["C"], n - hop), np.float32)
-        # what an all-zero spectrum gives (+0.0 everywhere for pocketfft): then empty source slots skip the FFT
-        self._zero_frame = scipy.fft.irfft(np.zeros((1, n // 2 + 1), np.complex64), n=n, axis=-1)[0] * self._syn
+        # empty source slots (all +0 spectra) may skip the FFT when they give +0.0 samples
+        self._skip_empty = zero_spectrum_is_zero_frame(n, self._syn)
 
     def process(self, spectra: np.ndarray) -> dict[str, np.ndarray]:
-        return {"samples": self._synthesize(spectra)}
-
-    def _synthesize(self, spectra: np.ndarray) -> np.ndarray:
+        # dsp.Ifft then dsp.OverlapAdd, fused: the synthesis window multiplies the inverse FFT in place
         t, c, _ = spectra.shape
-        n, h = self._n, self._hop
-        k = n // h
-        # Overlap-add in hop segments: out[s] = sum over i of frame (s - i)'s segment i, summed oldest first
-        # (i = k-1 down to 0) onto zeros and the carried partial sums, as it would be one frame at a time:
-        # bit-identical for any T.  Channel-major, so that each channel's samples are contiguous (as the
-        # sinks write them).
-        out = np.zeros((c, t + k - 1, h), np.float32)
-        out[:, : k - 1] = self._acc.reshape(c, k - 1, h)
-        live = self._live_rows(spectra)
+        live = live_rows(spectra) if self._skip_empty else None
         if live is None:
-            parts = self._frames(spectra).reshape(t, c, k, h)
-            for i in reversed(range(k)):
-                out[:, i: i + t] += parts[:, :, i].transpose(1, 0, 2)
+            parts = irfft_frames(spectra, self._n)
         else:
-            # Only the rows with a spectrum: an empty slot's frame is +0.0 throughout, and adding +0.0 to a
-            # sum that starts from +0.0 changes no bit, so leaving it out gives the same samples.
-            frame, slot = np.divmod(live, c)
-            rows = spectra.reshape(t * c, spectra.shape[-1])[live]
-            parts = scipy.fft.irfft(rows, n=n, axis=-1)
-            parts *= self._syn
-            parts = parts.reshape(-1, k, h)
-            for i in reversed(range(k)):
-                out[slot, frame + i] += parts[:, i]
-        self._acc = out[:, t:].reshape(c, n - h).copy()
-        return out[:, :t].transpose(1, 0, 2)                 # (T, C, H) view of channel-major samples
-
-    def _live_rows(self, spectra: np.ndarray) -> np.ndarray | None:
-        """Flat indices (frame * C + slot) of the rows that are not all +0, or None to transform them all."""
-        t, c, k = spectra.shape
-        if spectra.dtype != np.complex64 or self._zero_frame.view(np.uint32).any():
-            return None
-        rows = np.ascontiguousarray(spectra).reshape(t * c, k)
-        live = np.flatnonzero(rows.view(np.uint64).any(axis=1))   # any bit set: not an empty slot's +0 spectrum
-        return None if live.size > 0.75 * t * c else live
-
-    def _frames(self, spectra: np.ndarray) -> np.ndarray:
-        """Synthesis-windowed inverse FFTs ``(T, C, N)`` float32."""
-        if spectra.dtype != np.complex64:
-            return np.fft.irfft(spectra, n=self._n, axis=-1).astype(np.float32) * self._syn
-        # irfft of complex64 in single precision (numpy.fft.irfft does the same for complex64: same values,
-        # and each row's values do not depend on the other rows of the call)
-        frames = scipy.fft.irfft(spectra, n=self._n, axis=-1)
-        frames *= self._syn
-        return frames
+            parts = irfft_frames(spectra.reshape(t * c, spectra.shape[-1])[live], self._n)
+        parts *= self._syn
+        samples, self._acc = overlap_add(parts, self._acc, t, live)
+        return {"samples": samples}                       # (T, C, H) view of channel-major samples
 
 
 class SourceIstft(Istft):

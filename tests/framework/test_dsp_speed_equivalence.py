@@ -1,10 +1,11 @@
-"""dsp.Stft and dsp.SourceIstft give, bit for bit, the straightforward transforms they replaced."""
+"""dsp.Stft and dsp.SourceIstft give, bit for bit, the straightforward transforms they replaced; so do their
+granular forms, dsp.Window -> dsp.Fft and dsp.Ifft -> dsp.OverlapAdd."""
 
 import numpy as np
 import pytest
 
 from flowears.block import StreamMeta
-from flowears.blocks.dsp import SourceIstft, Stft
+from flowears.blocks.dsp import Fft, Ifft, OverlapAdd, SourceIstft, Stft, Window
 from flowears.blocks.dsp.windows import analysis_window, synthesis_window
 from flowears.testing import run_block
 
@@ -60,3 +61,33 @@ def test_source_istft_with_empty_slots_is_the_frame_by_frame_synthesis(n, h, occ
         got = run_block(SourceIstft(), {"spectra": spectra}, meta, batch=batch)["samples"]
         assert got.dtype == np.float32
         assert got.tobytes() == np.ascontiguousarray(want).tobytes(), f"batch {batch}"
+
+
+@pytest.mark.parametrize("n,h", [(1024, 512), (256, 64)])
+def test_window_then_fft_is_numpy_rfft_of_the_float32_window_product(n, h):
+    rng = np.random.default_rng(0)
+    x = (rng.standard_normal((3, 37 * h)) * 0.3).astype(np.float32)
+    want = np.ascontiguousarray(reference_stft(x, n, h)).tobytes()
+    meta = StreamMeta(sample_rate=48000.0, hop=h)
+    fmeta = Window(frame=n).derive(meta)
+    for batch in (1, 5, 37):
+        frames = run_block(Window(frame=n), {"samples": x.reshape(3, 37, h).transpose(1, 0, 2)}, meta,
+                           batch=batch)["frames"]
+        got = run_block(Fft(), {"frames": frames}, fmeta, batch=batch)["spectra"]
+        assert got.dtype == np.complex64
+        assert got.tobytes() == want, f"batch {batch}"
+
+
+@pytest.mark.parametrize("n,h", [(1024, 512), (256, 64)])
+def test_ifft_then_overlap_add_is_the_frame_by_frame_synthesis(n, h):
+    rng = np.random.default_rng(1)
+    t, c, k = 41, 6, n // 2 + 1
+    spectra = (rng.standard_normal((t, c, k)) + 1j * rng.standard_normal((t, c, k))).astype(np.complex64)
+    spectra[rng.random((t, c)) > 0.5] = 0              # empty rows: Ifft skips them, the bits stay
+    want = np.ascontiguousarray(reference_istft(spectra, n, h)).tobytes()
+    meta = StreamMeta(sample_rate=48000.0, hop=h, frame_length=n, window="power_complementary")
+    for batch in (1, 4, t):
+        frames = run_block(Ifft(), {"spectra": spectra}, meta, batch=batch)["frames"]
+        got = run_block(OverlapAdd(), {"frames": frames}, meta, batch=batch)["samples"]
+        assert got.dtype == np.float32
+        assert got.tobytes() == want, f"batch {batch}"
