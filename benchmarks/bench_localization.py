@@ -6,7 +6,9 @@ RT60 0.5 s, fan noise at 15 dB SNR; simulated once into the cache), in batches o
 - ``noise.Mcra`` and ``noise.SnrWeight`` (budget together: 0.15 ms per frame);
 - ``loc.SrpPhat`` with its coarse-to-fine search (budget: 0.6 ms per frame, N 1024, hop 512, 2562
   points, Q 4), and the baseline in the same run: the same block searching every grid point;
-- ``loc.Music`` on a few frames, for scale.
+- ``loc.Music`` with each of its methods (``sevd``, ``gevd``, ``gsvd``) side by side with ``loc.SrpPhat``,
+  all four with the standard graph's localizer parameters (``f_high`` 6 kHz, ``source_distance`` 1.6 m),
+  on the same frames, alternating, the best of ``--repeats`` each: the cost of each against SrpPhat's.
 
 It prints milliseconds of CPU per frame (the process's CPU time, which another job on the machine
 disturbs less than the wall clock; both are shown) and the accuracy of q0 against the scene's truth.
@@ -45,6 +47,8 @@ from flowears.blocks.loc import Music, SrpPhat  # noqa: E402
 from flowears.blocks.noise import Mcra, SnrWeight  # noqa: E402
 
 FRAME, HOP, BATCH = 1024, 512, 64
+GRAPH_LOC = {"f_high": 6000.0, "source_distance": 1.6}     # graphs/manyears.yaml's loc parameters
+MUSIC_METHODS = ("sevd", "gevd", "gsvd")
 
 
 def stft(x: np.ndarray, n: int = FRAME, hop: int = HOP) -> np.ndarray:
@@ -193,22 +197,35 @@ def main() -> None:
     nb = min(args.baseline_frames, frames)
     base = start(SrpPhat(method="exhaustive"), meta, sizes)
     pot_b, c_base, w_base = timed(lambda a, b: base.process(x[a:b], weights[a:b])["potentials"], nb)
-    nm = min(16, frames)
-    music = start(Music(), meta, sizes)
-    _, c_mu, w_mu = timed(lambda a, b: music.process(x[a:b], weights[a:b])["potentials"], nm, batch=nm)
+    # the MUSIC family side by side with SrpPhat, all with the standard graph's localizer parameters, on the
+    # same frames, alternating (best of --repeats each)
+    family = {"SrpPhat": lambda: SrpPhat(**GRAPH_LOC)}
+    family.update({f"Music {m}": (lambda m=m: Music(method=m, **GRAPH_LOC)) for m in MUSIC_METHODS})
+    side: dict[str, tuple] = {}
+    for _ in range(max(1, args.repeats)):
+        for key, make in family.items():
+            b = start(make(), meta, sizes)
+            got = timed(lambda a, c, b=b: b.process(x[a:c], weights[a:c])["potentials"], frames)
+            if key not in side or got[1] < side[key][1]:
+                side[key] = got
 
     budget = HOP / fs * 1e3
     print(f"\n{'block':44s} {'CPU ms/frame':>12s} {'wall ms/frame':>13s} {'x real time':>11s}")
     rows = [("noise.Mcra", c_mcra, w_mcra), ("noise.SnrWeight", c_w, w_w),
             ("  Mcra + SnrWeight (budget 0.15)", c_mcra + c_w, w_mcra + w_w),
             ("loc.SrpPhat coarse-to-fine (budget 0.6)", c_srp, w_srp),
-            (f"loc.SrpPhat every grid point (baseline, {nb} fr)", c_base, w_base),
-            (f"loc.Music (for scale, {nm} frames)", c_mu, w_mu)]
+            (f"loc.SrpPhat every grid point (baseline, {nb} fr)", c_base, w_base)]
     if args.against:
         pot_r, c_r, w_r = runs[args.against]
         rows.insert(4, (f"loc.SrpPhat at {args.against} (same run)", c_r, w_r))
     for name, c, w in rows:
         print(f"{name:44s} {c:12.3f} {w:13.3f} {c / budget:11.3f}")
+    print(f"\nthe graph's localizer ({', '.join(f'{k} {v}' for k, v in GRAPH_LOC.items())}), side by side:")
+    ref = side["SrpPhat"][1]
+    for key, (_, c, w) in side.items():
+        print(f"{'loc.' + key:44s} {c:12.3f} {w:13.3f} {c / budget:11.3f}   {c / ref:.2f} x SrpPhat")
+    for key, (p, _, _) in side.items():
+        print(f"  {key:12s} accuracy:", accuracy(p, *truth_directions(truth, frames, fs)))
     if args.against:
         print(f"loc.SrpPhat now against {args.against}: {c_r / c_srp:.2f} times faster (CPU, best of "
               f"{max(1, args.repeats)}); potentials bit-identical: {np.array_equal(pot, pot_r)}")

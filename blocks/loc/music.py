@@ -1,20 +1,29 @@
-"""Broadband MUSIC (standard eigenvalue decomposition, SEVD-MUSIC) on the same grid and ports as SrpPhat.
+"""Broadband MUSIC (SEVD, GEVD or GSVD) on the same grid, steering, search and ports as SrpPhat.
 
-Per frame and bin of the band (a subset of ``bins`` bins spread over it):
+Per frame and per bin of a subset of the band (``bins`` of them, spread over it):
 
-1. the whitened, weighted snapshot ``y = zeta X / |X|`` updates a recursive spatial correlation
-   ``R = a R + (1 - a) y y^H`` (``a`` from a time constant, so it carries over to other hops);
-2. the ``signals`` leading eigenvectors of ``R`` span the signal subspace ``E_s``;
-3. the narrowband MUSIC cost ``c_k(u) = 1 - |E_s^H a_k(u)|^2 / M`` (the share of the steering vector
-   ``a_k(u)`` outside the signal subspace) is averaged over the bins, and the pseudo-spectrum is
-   ``1 / mean_k c_k(u)``.
+1. the weighted, whitened snapshot ``y = zeta X / |X|`` updates the spatial correlation
+   ``R = a R' + (1 - a) y y^H`` (``a`` from the time constant ``smoothing``, as SrpPhat averages its
+   cross-spectra);
+2. the signal subspace is spanned by the ``signals`` leading vectors of a basis of the chosen method
+   (:mod:`.subspace`): the eigenvectors of ``R`` (SEVD), of ``R`` whitened by the noise correlation ``K``
+   (GEVD), or the left singular vectors of ``K^-1 R`` (GSVD); ``K`` is averaged over the frames and bins
+   without speech (:class:`.subspace.NoiseCorrelation`);
+3. the search maximizes the energy of the steering vectors in the subspace summed over the bins,
+   ``sum_k a_k(u)^H F_k a_k(u)``: a steered response over pairs, searched exactly as SrpPhat searches its
+   cross-spectra (:func:`srp_phat.correlations`, :func:`srp_phat.search`: coarse-to-fine branch and
+   bound over the icosphere, Newton refinement off the grid, plane or near-field steering);
+4. the source found is deflated out of the subspace (its steering vector's component) and the next
+   strongest basis vector joins it, so every search looks at ``signals`` dimensions not yet explained; Q
+   searches.
 
-Potential sources are the Q highest local maxima of the pseudo-spectrum over the grid, each refined off
-the grid.  Their ``energy`` is the steered weighted coherence of ``R`` at that direction, the same scale as
-:mod:`srp_phat`'s (mean over pairs and bins), so E_T and eq 6 apply unchanged.
+``energy`` is the steered weighted coherence of ``R`` at each direction (mean over pairs and bins of
+``Re(R_ij e^{j w tau_ij})``): SrpPhat's scale, so E_T and eq 6 apply unchanged.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -24,137 +33,243 @@ from flowears.params import Param
 from flowears.ports import In, Out, Potentials, Spectra, Weights
 
 from .checks import band_problems, check_band, check_geometry, own_array_size
-from .grid import dot3, icosphere, refine_on_sphere
 from .planar import fold_to_side, planar_normal
-from .srp_phat import array_for_run, band_bins, check_stream, probabilities, stream_array
+from .srp_phat import (
+    DEFAULT_PROBABILITIES,
+    SrpTables,
+    _lag_positions,
+    _sample_cubic,
+    array_for_run,
+    check_distance,
+    check_stream,
+    correlations,
+    make_tables,
+    probabilities,
+    search,
+    stream_array,
+    weighted_phat,
+)
+from .subspace import (
+    METHODS,
+    Correlations,
+    NoiseCorrelation,
+    bases,
+    deflate,
+    factor,
+    form_pairs,
+    noise_transform,
+    outer_products,
+)
+
+
+def spread_bins(tables: SrpTables, bins: int) -> SrpTables:
+    """``tables`` restricted to at most ``bins`` of its band's bins, spread evenly (first and last kept).
+
+    The lag grid stays (it depends on the highest bin, which is kept); the transform is rebuilt for the
+    subset, still normalised by its own bin count.
+    """
+    kb = tables.bins.size
+    if kb <= bins:
+        return tables
+    keep = np.unique(np.round(np.linspace(0, kb - 1, bins)).astype(int))
+    omega = tables.omega[keep]
+    tau = tables.lag0 + tables.lag_step * np.arange(tables.lags)
+    ph = np.outer(omega, tau)
+    p = tables.pairs.shape[0]
+    transform = (np.concatenate([np.cos(ph), -np.sin(ph)]) / (keep.size * p)).astype(np.float32)
+    return dataclasses.replace(tables, bins=tables.bins[keep], omega=omega, transform=transform)
+
+
+def pair_parts(f: np.ndarray, tables: SrpTables) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs ``(i < j)`` of ``(T, Kb, M, M)`` matrices as :func:`srp_phat.correlations` takes cross-spectra:
+    real and imaginary parts, each ``(P, T, Kb)`` float32."""
+    sel = f[:, :, tables.pairs[:, 0], tables.pairs[:, 1]].transpose(2, 0, 1)        # (P, T, Kb)
+    return (np.ascontiguousarray(sel.real, dtype=np.float32), np.ascontiguousarray(sel.imag, dtype=np.float32))
+
+
+def steering(u: np.ndarray, tables: SrpTables) -> tuple[np.ndarray, np.ndarray]:
+    """Steering vectors ``exp(j w a_m(u))`` of directions ``u`` (``(T, 3)``; plane or near-field, as SrpPhat):
+    real and imaginary parts ``(M, T, Kb)`` float32."""
+    ph = (tables.mic_advances(u).T[:, :, None] * tables.omega[None, None, :]).astype(np.float32)
+    return np.cos(ph), np.sin(ph)
+
+
+REFRESH = 8  # frames of the stream between two factorizations of the noise correlation
 
 
 class MusicState:
-    """Recursive spatial correlation matrices and the MUSIC search of one array and band.
+    """The tables, the correlation matrices and the noise correlation of one MUSIC localizer.
 
     Parameters
     ----------
-    positions : numpy.ndarray
-        ``(M, 3)`` microphone positions, metres.
-    sample_rate : float
-        Hz.
-    frame_length : int
-        FFT size N.
-    f_low, f_high : float
-        Band, Hz.
-    bins : int
-        Most bins used, spread evenly over the band.
-    level : int
-        Icosphere subdivisions of the grid.
+    tables : SrpTables
+        From :func:`srp_phat.make_tables`, restricted by :func:`spread_bins`.
+    method : {"sevd", "gevd", "gsvd"}
     signals : int
-        Dimension of the signal subspace (sources expected at once), less than M.
+        Dimension of the signal subspace, 1 to M - 1.
     alpha : float
-        Forgetting factor of the correlation matrices per frame.
-    speed_of_sound : float
-        m/s.
+        Forgetting factor of ``R`` per frame.
+    noise_alpha : float
+        Forgetting factor of ``K`` per noise-only frame.
+    noise_threshold : float
+        Mean SNR weight below which a bin of a frame counts as noise only.
+
+    Notes
+    -----
+    ``K`` is updated every frame, but factorized (:func:`subspace.noise_transform`) only every ``REFRESH``
+    frames of the stream (counted from its start, so the result does not depend on the batches): it moves
+    with a time constant of about a second, and its Cholesky factor and inverse cost as much as the
+    eigendecomposition of ``R``.
     """
 
-    def __init__(self, positions: np.ndarray, sample_rate: float, frame_length: int, f_low: float = 100.0,
-                 f_high: float = 4000.0, bins: int = 32, level: int = 4, signals: int = 2, alpha: float = 0.9,
-                 speed_of_sound: float = SPEED_OF_SOUND) -> None:
-        pos = np.asarray(positions, dtype=np.float64)
-        self.m = pos.shape[0]
-        if not 1 <= signals < self.m:
-            raise ValueError(f"signals must be between 1 and M - 1 = {self.m - 1}, got {signals}")
-        band = band_bins(sample_rate, frame_length, f_low, f_high)
-        if band.size > bins:
-            band = band[np.unique(np.round(np.linspace(0, band.size - 1, bins)).astype(int))]
-        self.bins = band
-        self.omega = 2 * np.pi * band * sample_rate / frame_length
-        self.scaled = pos / speed_of_sound
-        self.grid = icosphere(level)
-        self.signals, self.alpha = int(signals), float(alpha)
-        self.steer = self.steering(self.grid.points)                      # (Kb, M, G)
+    def __init__(self, tables: SrpTables, method: str = "sevd", signals: int = 2, alpha: float = 0.9,
+                 noise_alpha: float = 0.99, noise_threshold: float = 0.1) -> None:
+        m, kb = tables.mics, tables.bins.size
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        if not 1 <= signals < m:
+            raise ValueError(f"signals must be between 1 and M - 1 = {m - 1}, got {signals}")
+        self.tables, self.method, self.signals = tables, method, int(signals)
+        self.correlation = Correlations(kb, m, alpha)
+        self.noise = NoiseCorrelation(kb, m, noise_alpha, noise_threshold) if method != "sevd" else None
         self.reset()
 
     def reset(self) -> None:
-        kb = self.bins.size
-        self.r = np.zeros((kb, self.m, self.m), dtype=np.complex64)
+        self.correlation.reset()
+        if self.noise is not None:
+            self.noise.reset()
         self.frames = 0
+        m = self.tables.mics
+        self.transform = np.broadcast_to(np.eye(m, dtype=np.complex128), (self.tables.bins.size, m, m))
 
-    def steering(self, u: np.ndarray) -> np.ndarray:
-        """``(Kb, M, n)`` steering vectors ``exp(j w u.p / c)`` of unit vectors ``u`` ``(n, 3)``."""
-        ph = self.omega[:, None, None] * dot3(u, self.scaled).T[None]           # (Kb, M, n)
-        return np.exp(1j * ph).astype(np.complex64)
-
-    def update(self, y: np.ndarray) -> None:
-        """Add one snapshot ``(M, Kb)`` to the correlation matrices."""
-        yk = y.T                                                                  # (Kb, M)
-        outer = yk[:, :, None] * np.conj(yk[:, None, :])
-        a = np.float32(self.alpha if self.frames else 0.0)
-        self.r = a * self.r + (1 - a) * outer
-        self.frames += 1
-
-    def cost(self, es: np.ndarray, steer: np.ndarray) -> np.ndarray:
-        """Mean over bins of ``1 - |E_s^H a|^2 / M`` for steering vectors ``(Kb, M, n)``: ``(n,)``."""
-        proj = np.matmul(np.conj(np.swapaxes(es, 1, 2)), steer)                 # (Kb, D, n)
-        inside = (proj.real ** 2 + proj.imag ** 2).sum(axis=1) / self.m
-        return np.maximum(1.0 - inside.mean(axis=0), 1e-6)
-
-    def coherence(self, steer: np.ndarray) -> np.ndarray:
-        """Steered weighted coherence of ``R`` (mean over pairs and bins) for ``(Kb, M, n)``: ``(n,)``."""
-        ra = np.matmul(self.r, steer)                                             # (Kb, M, n)
-        quad = np.real(np.sum(np.conj(steer) * ra, axis=1))                       # a^H R a
-        diag = np.real(np.trace(self.r, axis1=1, axis2=2))[:, None]
-        return ((quad - diag) / (self.m * (self.m - 1))).mean(axis=0)
-
-    def peaks(self, count: int) -> np.ndarray:
-        """The ``count`` best potential sources of the current matrices: ``(count, 4)`` x, y, z, energy."""
-        _, vec = np.linalg.eigh(self.r)
-        es = vec[:, :, self.m - self.signals:]                                   # leading eigenvectors
-        spec = 1.0 / self.cost(es, self.steer)                                    # (G,)
-        nb = self.grid.neighbours
-        local = np.flatnonzero(np.all(spec[:, None] >= spec[nb], axis=1))
-        order = local[np.argsort(-spec[local], kind="stable")]
-        if order.size < count:  # fewer maxima than wanted: fill with the best other points
-            rest = np.setdiff1d(np.argsort(-spec, kind="stable"), order, assume_unique=True)
-            order = np.concatenate([order, rest[:count - order.size]])
-        start = self.grid.points[order[:count]]
-
-        def evaluate(pts: np.ndarray) -> np.ndarray:
-            flat = pts.reshape(-1, 3)
-            return (1.0 / self.cost(es, self.steering(flat))).reshape(pts.shape[:-1])
-
-        u, _ = refine_on_sphere(evaluate, start, self.grid.spacing / 2, steps=3)
-        out = np.empty((count, 4))
-        out[:, :3] = u
-        out[:, 3] = self.coherence(self.steering(u))
+    def _transforms(self, k: np.ndarray) -> np.ndarray:
+        """Each frame's noise transform ``(T, Kb, M, M)``: that of the last refresh frame at or before it."""
+        t = k.shape[0]
+        fresh = (self.frames + np.arange(t)) % REFRESH == 0
+        table = np.concatenate([self.transform[None], noise_transform(k[fresh], self.method)])
+        out = table[np.cumsum(fresh)]
+        self.transform = table[-1]
         return out
+
+    def subspaces(self, spectra: np.ndarray,
+                  weights: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Update the matrices with a batch ``(T, M, K)``; each frame's ``R``, basis and steering whitening
+        (``(T, Kb, M, M)`` each; the whitening ``None`` but for GEVD)."""
+        bins = self.tables.bins
+        y = weighted_phat(spectra, weights, bins)
+        r = self.correlation.process(*outer_products(*y))
+        noise = None
+        if self.noise is not None:
+            w = None if weights is None else np.asarray(weights)[..., bins].astype(np.float32).transpose(1, 0, 2)
+            noise = self._transforms(self.noise.process(*weighted_phat(spectra, None, bins), w))
+        self.frames += spectra.shape[0]
+        e = bases(r, noise, self.method)
+        return r, e, noise if self.method == "gevd" else None
+
+
+def music(spectra: np.ndarray, weights: np.ndarray | None, state: MusicState, count: int = 4,
+          e_t: float = 0.0015, candidates: int = 2, max_cells: int = 4, exhaustive: bool = False,
+          refine: bool = True, later: tuple[float, ...] = DEFAULT_PROBABILITIES) -> np.ndarray:
+    """Q potential sources per frame by broadband MUSIC.
+
+    Parameters
+    ----------
+    spectra : numpy.ndarray
+        ``(T, M, K)`` complex STFT frames.
+    weights : numpy.ndarray or None
+        ``(T, M, K)`` SNR weights zeta in [0, 1], or ``None`` (all 1; GEVD and GSVD then keep ``K = I``).
+    state : MusicState
+        Its matrices carry over from call to call.
+    count, e_t, candidates, max_cells, exhaustive, refine, later
+        As :func:`srp_phat.srp_phat`.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(T, Q, 5)`` float32: x, y, z, energy, probability.
+    """
+    tables = state.tables
+    spectra = np.asarray(spectra)
+    if spectra.ndim != 3 or spectra.shape[1] != tables.mics:
+        raise ValueError(f"spectra must be (T, {tables.mics}, K), got {spectra.shape}")
+    t = spectra.shape[0]
+    out = np.zeros((t, count, 5), dtype=np.float32)
+    if t == 0:
+        return out
+    r, e, w = state.subspaces(spectra, weights)
+    coherence = correlations(*pair_parts(r, tables), tables)               # R's steered response: the energy
+    d, top = state.signals, tables.mics - 1
+    g_all = factor(e[..., :min(d + count - 1, top)], w)                      # (D', M, T, Kb) each
+    gr, gi = g_all[0][:d], g_all[1][:d]
+    for q in range(count):
+        rq = correlations(*form_pairs(gr, gi, tables.pairs), tables)
+        u, _ = search(rq, tables, candidates, max_cells, exhaustive, refine)
+        out[:, q, :3] = u
+        out[:, q, 3] = _sample_cubic(coherence, _lag_positions(u[:, None, :], tables))[:, 0]
+        if q + 1 < count:
+            gr, gi = deflate(gr, gi, *steering(u, tables))
+            if d + q < top:   # the next strongest basis vector joins: `signals` dimensions not yet explained
+                gr = np.concatenate([gr, g_all[0][d + q:d + q + 1]])
+                gi = np.concatenate([gi, g_all[1][d + q:d + q + 1]])
+    out[:, :, 4] = probabilities(out[:, :, 3], e_t, later)
+    return out
 
 
 class Music(Block):
-    """Potential sources by broadband SEVD-MUSIC over an icosphere grid; a drop-in for ``loc.SrpPhat``."""
+    """Potential sources by broadband MUSIC (SEVD, GEVD or GSVD) over an icosphere grid; a drop-in for
+    ``loc.SrpPhat`` (same ports, energy scale, band, grid, near-field steering and search)."""
 
-    cost = 20.0  # relative CPU per frame (flowears.stages): an eigendecomposition per frequency bin
+    cost = 10.0  # relative CPU per frame (flowears.stages; SrpPhat 6.3): measured 1.4-1.6 times SrpPhat's
 
     spectra = In(Spectra("M", "K"), doc="STFT frames")
-    weights = In(Weights("M", "K"), optional=True, doc="SNR weights zeta (noise.SnrWeight); none: all 1")
+    weights = In(Weights("M", "K"), optional=True,
+                 doc="SNR weights zeta (noise.SnrWeight); they also tell GEVD/GSVD where the noise is alone. "
+                     "None: all 1")
     potentials = Out(Potentials("Q"), doc="x, y, z (unit vector), energy, probability")
     array = Param(MicArray, default=None, doc="microphone geometry; default: the array carried by the stream")
-    count = Param(int, default=4, ge=1, le=16, bind="Q", doc="potential sources per frame (Q)")
-    e_t = Param(float, default=0.07, gt=0, doc="energy threshold of eq 6, same scale as loc.SrpPhat")
+    method = Param(str, default="sevd", choices=METHODS,
+                   doc="subspace: eigenvectors of R (sevd), of R whitened by the noise correlation K (gevd), "
+                       "or left singular vectors of K^-1 R (gsvd; HARK)")
+    count = Param(int, default=4, ge=1, le=16, bind="Q", doc="potential sources searched per frame (Q)")
+    e_t = Param(float, default=0.0015, gt=0, doc="energy threshold of eq 6, the scale of loc.SrpPhat")
     probabilities = Param(list[float], default=[0.3, 0.16, 0.03], ge=0, le=1,
                           doc="eq 6 probabilities of q = 1, 2, 3...; later ones 0.01")
     f_low = Param(float, default=100.0, ge=0, unit="Hz", doc="lowest frequency used")
     f_high = Param(float, default=4000.0, gt=0, unit="Hz", doc="highest frequency used (clipped to Nyquist)")
-    bins = Param(int, default=32, ge=1, doc="most frequency bins used, spread over the band")
+    bins = Param(int, default=24, ge=1, doc="most frequency bins used, spread over the band (an "
+                                             "eigendecomposition per bin and frame)")
     level = Param(int, default=4, ge=0, le=6, doc="icosphere subdivisions of the grid (4: 2562 points)")
-    signals = Param(int, default=2, ge=1, doc="dimension of the signal subspace (sources expected at once)")
-    window = Param(float, default=0.1, gt=0, unit="s", doc="time constant of the correlation matrices")
+    coarse_level = Param(int, default=2, ge=0, le=6,
+                         doc="subdivisions of the coarse grid of the first search stage (2: 162 points)")
     speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
+    oversample = Param(float, default=6.0, ge=2, doc="correlation lags per period of f_high (at least)")
+    candidates = Param(int, default=2, ge=1, doc="coarse cells examined at a time (best upper bounds first)")
+    max_cells = Param(int, default=4, ge=1, doc="most coarse cells examined per search")
+    refine = Param(bool, default=True, doc="refine each source off the grid")
+    search = Param(str, default="hierarchical", choices=("hierarchical", "exhaustive"),
+                   doc="coarse-to-fine search, or every grid point (slow; a reference); SrpPhat's 'method'")
+    source_distance = Param(float, default=None, nullable=True, gt=0, unit="m",
+                            doc="steer to spherical waves from this distance from the microphones' centroid "
+                                "(near-field model); null: plane waves")
+    signals = Param(int, default=2, ge=1, doc="dimension of the signal subspace (sources expected at once; "
+                                               "at most M - 1)")
+    smoothing = Param(float, default=0.03, gt=0, unit="s",
+                      doc="time constant of the correlation matrices R (SrpPhat's average of the cross-spectra)")
+    noise_window = Param(float, default=1.0, gt=0, unit="s",
+                         doc="gevd, gsvd: time constant of the noise correlation K over noise-only frames")
+    noise_threshold = Param(float, default=0.1, gt=0, le=1,
+                            doc="gevd, gsvd: a bin of a frame is noise only where its mean SNR weight is below "
+                                "this (noise.SnrWeight gives stationary noise about 0.04)")
 
     def check_params(self) -> list[tuple[str, str]]:
         return band_problems(self)
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
-        check_geometry(self, stream_array(self, meta), meta)
+        arr = stream_array(self, meta)
+        check_geometry(self, arr, meta)
         check_band(self, meta)
+        check_distance(self, arr)
         return meta
 
     def sizes(self, meta: StreamMeta) -> dict[str, int]:
@@ -165,11 +280,13 @@ class Music(Block):
         meta = ctx.meta
         arr = array_for_run(self, ctx)
         rate = meta.frame_rate or (meta.sample_rate / (meta.frame_length // 2))
-        alpha = float(np.exp(-1.0 / (self.window * rate)))
         try:
-            self._state = MusicState(arr.positions, meta.sample_rate, meta.frame_length, self.f_low, self.f_high,
-                                     self.bins, self.level, min(self.signals, arr.count - 1), alpha,
-                                     self.speed_of_sound)
+            tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.f_low, self.f_high,
+                                 self.level, self.coarse_level, self.oversample, self.speed_of_sound,
+                                 source_distance=self.source_distance)
+            self._state = MusicState(spread_bins(tables, self.bins), self.method,
+                                     min(self.signals, arr.count - 1), float(np.exp(-1.0 / (self.smoothing * rate))),
+                                     float(np.exp(-1.0 / (self.noise_window * rate))), self.noise_threshold)
         except ValueError as exc:
             raise BlockError(f"{self.type_name}: {exc}") from None
         self._later = tuple(self.probabilities)
@@ -179,20 +296,9 @@ class Music(Block):
         self._state.reset()
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        st = self._state
-        x = np.asarray(spectra)[..., st.bins].astype(np.complex64)
-        w = None if weights is None else np.asarray(weights, dtype=np.float32)[..., st.bins]
-        t = x.shape[0]
-        out = np.zeros((t, self.count, 5), dtype=np.float32)
-        for i in range(t):   # frame by frame: the matrices are a recursion (and shapes never depend on T)
-            scale = 1.0 / (np.abs(x[i]) + np.float32(1e-20))
-            if w is not None:
-                scale = scale * w[i]
-            st.update(x[i] * scale.astype(np.complex64))
-            out[i, :, :4] = st.peaks(self.count)
-        if t:
-            out[:, :, 4] = probabilities(out[:, :, 3], self.e_t, self._later)
+        out = music(spectra, weights, self._state, self.count, self.e_t, self.candidates, self.max_cells,
+                    self.search == "exhaustive", self.refine, self._later)
         return {"potentials": fold_to_side(out, self._normal)}
 
 
-__all__ = ["Music", "MusicState"]
+__all__ = ["Music", "MusicState", "music", "spread_bins", "pair_parts", "steering"]

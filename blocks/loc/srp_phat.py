@@ -1135,6 +1135,18 @@ def array_for_run(block: Block, ctx: RunContext) -> MicArray:
     return arr
 
 
+def check_distance(block: Block, arr: MicArray) -> None:
+    """:class:`ParamProblems` if a localizer's ``source_distance`` would put the sources inside the array."""
+    if block.source_distance is None:
+        return
+    reach = float(np.linalg.norm(arr.positions - arr.positions.mean(axis=0), axis=1).max())
+    if block.source_distance <= reach:
+        raise ParamProblems([("source_distance", f"{block.source_distance:g} m puts the sources inside the "
+                                                 f"array {arr.name} (its microphones reach {reach:.2f} m "
+                                                 "from their centroid); give the talkers' distance, or "
+                                                 "null for plane waves")])
+
+
 def check_stream(block: Block, meta: StreamMeta) -> None:
     """Raise a :class:`BlockError` unless the stream says its sample rate and frame length."""
     missing = [n for n in ("sample_rate", "frame_length") if getattr(meta, n) is None]
@@ -1215,15 +1227,7 @@ class SrpPhat(Block):
         return own_array_size(self)
 
     def _check_distance(self, arr: MicArray) -> None:
-        """:class:`ParamProblems` if ``source_distance`` would put the sources inside the array."""
-        if self.source_distance is None:
-            return
-        reach = float(np.linalg.norm(arr.positions - arr.positions.mean(axis=0), axis=1).max())
-        if self.source_distance <= reach:
-            raise ParamProblems([("source_distance", f"{self.source_distance:g} m puts the sources inside the "
-                                                     f"array {arr.name} (its microphones reach {reach:.2f} m "
-                                                     "from their centroid); give the talkers' distance, or "
-                                                     "null for plane waves")])
+        check_distance(self, arr)
 
     def start(self, ctx: RunContext) -> None:
         # the parameters were checked against the stream in derive, which the checker ran
@@ -1252,4 +1256,4 @@ class SrpPhat(Block):
 
 __all__ = ["SrpPhat", "SrpTables", "make_tables", "band_bins", "weighted_phat", "cross_spectra", "correlations",
            "cross_correlations", "CrossSpectrumSmoother", "search", "remove_source", "mean_weights", "project_out",
-           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions"]
+           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions", "check_distance"]
