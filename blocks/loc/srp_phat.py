@@ -1256,4 +1256,5 @@ class SrpPhat(Block):
 
 __all__ = ["SrpPhat", "SrpTables", "make_tables", "band_bins", "weighted_phat", "cross_spectra", "correlations",
            "cross_correlations", "CrossSpectrumSmoother", "search", "remove_source", "mean_weights", "project_out",
-           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions", "check_distance"]
+           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions",
+           "check_distance"]
