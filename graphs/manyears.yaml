@@ -44,8 +44,13 @@ blocks:
   # handover_separation 25 deg: a track quiet for delete_time next to a newly confirmed one goes at once (its
   # talker walked there while silent; a still track cannot follow). Moving A's longest false track 0.97 -> 0.53 s;
   # nothing else changes on the five scenes (seeds 0 and 1).
+  # new_threshold 0.1 (block default: the paper's 0.5), the C library's cube demo (its robot demo: 0.3): with the
+  # priors of eq 18 and no track near, a potential starts a track from P_q 0.53 instead of 0.91 (the onset
+  # floors of tests/graphs were met with it; docs/blocks/tracking.md, life cycle).
+  # still_motion and model_switch_rate are the Kalman filter's; track.ParticleFilter accepts and ignores them
+  # (`flowears blocks track.ParticleFilter` says why).
   track:    {type: track.Kalman, delete_time: 0.35, slots: 12, still_motion: [0.5, 0.005], revive_time: 3.0,
-             handover_separation: 25}   # or track.ParticleFilter
+             handover_separation: 25, new_threshold: 0.1}   # or track.ParticleFilter
   sep:      {type: sep.Gss}
   post:     {type: sep.PostFilter}
   sep_wave: {type: dsp.SourceIstft}

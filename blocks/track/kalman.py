@@ -36,10 +36,12 @@ import math
 
 import numpy as np
 
+from flowears.groups import Uses
 from flowears.params import Param
 
 from .base import TrackerBlock
-from .tracker import TrackerConfig, TrackerCore
+from .groups import Handover, Hypotheses, Lifecycle, Motion, Observability, Revival
+from .tracker import TrackerCore
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -327,10 +329,17 @@ class KalmanBank:
             self.mu = self.mu[keep]
 
 
-def make_kalman_tracker(slots: int = 8, dt: float = 512 / 48000, config: TrackerConfig | None = None,
+def make_kalman_tracker(dt: float = 512 / 48000, *, lifecycle: Lifecycle = Lifecycle(),
+                        hypotheses: Hypotheses = Hypotheses(), observability: Observability = Observability(),
+                        revival: Revival = Revival(), handover: Handover = Handover(),
                         **bank_options) -> TrackerCore:
-    """A Kalman multi-source tracker: call ``.step(potentials_frame)`` for each frame."""
-    return TrackerCore(KalmanBank(dt, **bank_options), config or TrackerConfig(), slots, dt)
+    """A Kalman multi-source tracker: call ``.step(potentials_frame)`` for each frame.
+
+    The groups go to :class:`~.tracker.TrackerCore` as they are, ``bank_options`` to :class:`KalmanBank`
+    (``alpha``, ``beta``, ``still``, ...).
+    """
+    return TrackerCore(KalmanBank(dt, **bank_options), dt, lifecycle=lifecycle, hypotheses=hypotheses,
+                       observability=observability, revival=revival, handover=handover)
 
 
 class Kalman(TrackerBlock):
@@ -342,36 +351,19 @@ class Kalman(TrackerBlock):
         """Relative CPU per frame (flowears.stages): the two-model (IMM) mode costs about three times one model."""
         return 3.5 if self.still_motion is None else 9.0
 
-    motion = Param(list[float], default=[0.5, 0.2], names=("alpha", "beta"), ge=0, unit="1/s",
-                   doc="damping alpha and excitation beta (> 0) of the velocity model")
     observation_std = Param(float, default=2.0, gt=0, le=90, unit="deg",
                             doc="standard deviation of a potential source around its source")
     observation_mass = Param(float, default=0.0185, gt=0, le=1,
                              doc="weight of a matched observation's density (eq 31's narrow-term mass)")
-    spawn_spread = Param(float, default=5.0, gt=0, le=60, unit="deg",
-                         doc="position standard deviation of a new filter")
-
-    still_motion = Param(list[float], default=None, names=("alpha", "beta"), ge=0, unit="1/s",
-                         doc="damping alpha and excitation beta (> 0) of a second, still velocity model: "
-                             "interacting multiple models per track (e.g. [0.5, 0.005]); default: off, one model")
-    model_switch_rate = Param(float, default=0.005, gt=0, le=100, unit="1/s",
-                              doc="Markov switch rate between the motion and still models (with still_motion); low, "
-                                  "or the reverberation's wander of a static talker reads as motion")
-
-    def check_params(self) -> list[tuple[str, str]]:
-        problems = super().check_params()
-        for name in ("motion", "still_motion"):
-            value = getattr(self, name)
-            if value is not None and value[1] <= 0:  # a zero excitation freezes the velocity's covariance
-                problems.append((name, f"item 1 (beta) must be > 0 1/s; got {value[1]} 1/s"))
-        return problems
+    motion_model = Uses(Motion)
 
     def make_bank(self, dt: float, rng: np.random.Generator) -> KalmanBank:
-        alpha, beta = self.motion
-        still = None if self.still_motion is None else tuple(self.still_motion)
+        model = self.motion_model
+        alpha, beta = model.motion
+        still = None if model.still_motion is None else tuple(model.still_motion)
         return KalmanBank(dt, alpha=alpha, beta=beta, observation_std=math.radians(self.observation_std),
-                          observation_mass=self.observation_mass, spawn_spread=math.radians(self.spawn_spread),
-                          still=still, switch_rate=self.model_switch_rate)
+                          observation_mass=self.observation_mass, spawn_spread=math.radians(model.spawn_spread),
+                          still=still, switch_rate=model.model_switch_rate)
 
 
 __all__ = ["Kalman", "KalmanBank", "make_kalman_tracker"]

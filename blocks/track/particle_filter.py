@@ -13,10 +13,12 @@ import math
 
 import numpy as np
 
+from flowears.groups import Group, Uses
 from flowears.params import Param
 
 from .base import TrackerBlock
-from .tracker import TrackerConfig, TrackerCore
+from .groups import Handover, Hypotheses, Lifecycle, Motion, Observability, Revival
+from .tracker import TrackerCore
 
 STATIONARY, CONSTANT_VELOCITY, EXCITATION = 0, 1, 2
 
@@ -278,15 +280,52 @@ class ParticleBank:
         self._p = None
 
 
-def make_particle_tracker(slots: int = 8, particles: int = 500, dt: float = 512 / 48000,
-                          config: TrackerConfig | None = None, rng: np.random.Generator | None = None,
-                          **bank_options) -> TrackerCore:
+def make_particle_tracker(particles: int = 500, dt: float = 512 / 48000, rng: np.random.Generator | None = None,
+                          *, lifecycle: Lifecycle = Lifecycle(), hypotheses: Hypotheses = Hypotheses(),
+                          observability: Observability = Observability(), revival: Revival = Revival(),
+                          handover: Handover = Handover(), **bank_options) -> TrackerCore:
     """A particle-filter multi-source tracker: call ``.step(potentials_frame)`` for each frame.
 
-    ``bank_options`` go to :class:`ParticleBank` (``alpha``, ``beta``, ``ratios``, ...).
+    The groups go to :class:`~.tracker.TrackerCore` as they are, ``bank_options`` to :class:`ParticleBank`
+    (``alpha``, ``beta``, ``ratios``, ...).
     """
     bank = ParticleBank(particles, dt, rng=rng if rng is not None else np.random.default_rng(0), **bank_options)
-    return TrackerCore(bank, config or TrackerConfig(), slots, dt)
+    return TrackerCore(bank, dt, lifecycle=lifecycle, hypotheses=hypotheses, observability=observability,
+                       revival=revival, handover=handover)
+
+
+class ParticleStates(Group):
+    """The particles' motion states of Table 1 and how often a particle changes state."""
+
+    stationary = Param(list[float], default=[2.0, 0.04], names=("alpha", "beta"), ge=0, unit="1/s",
+                       doc="damping alpha and excitation beta of the stationary state (Table 1)")
+    constant_velocity = Param(list[float], default=[0.05, 0.5], names=("alpha", "beta"), ge=0, unit="1/s",
+                              doc="damping alpha and excitation beta of the constant-velocity state (library value)")
+    excitation = Param(list[float], default=[0.5, 0.2], names=("alpha", "beta"), ge=0, unit="1/s",
+                       doc="damping alpha and excitation beta of the excitation state (Table 1)")
+    state_ratios = Param(list[float], default=[0.1, 0.4, 0.5], ge=0,
+                         names=("stationary", "constant_velocity", "excitation"),
+                         doc="share of particles in each motion state (normalised; their sum must be > 0)")
+    state_switch_rate = Param(float, default=2.8, ge=0, unit="1/s",
+                              doc="rate at which a particle redraws its motion state")
+
+    def check(self) -> list[tuple[str, str]]:
+        if sum(self.state_ratios) <= 0:
+            return [("state_ratios", f"needs a positive sum, got {self.state_ratios!r}: no particle would have a "
+                                     "motion state")]
+        return []
+
+
+# Why the particle filter accepts, and does not use, the Kalman filter's lines of the Motion group.
+_KALMAN_ONLY = {
+    "motion": "its velocity models are the three states of Table 1 (stationary, constant_velocity, excitation); "
+              "the excitation state is this same damped random walk, with the same default",
+    "still_motion": "its still model is the stationary state of Table 1 (stationary), which every filter has "
+                    "and whose particles gain weight when the source stands still; the IMM's values, measured "
+                    "with the Kalman filter, are not carried over to it",
+    "model_switch_rate": "a particle redraws its state at state_switch_rate (the library's 2.8/s) instead of "
+                         "the IMM's Markov switch",
+}
 
 
 class ParticleFilter(TrackerBlock):
@@ -299,42 +338,25 @@ class ParticleFilter(TrackerBlock):
     """
 
     particles = Param(int, default=500, ge=10, le=100000, doc="particles F per tracked source")
-    stationary = Param(list[float], default=[2.0, 0.04], names=("alpha", "beta"), ge=0, unit="1/s",
-                       doc="damping alpha and excitation beta of the stationary state (Table 1)")
-    constant_velocity = Param(list[float], default=[0.05, 0.5], names=("alpha", "beta"), ge=0, unit="1/s",
-                              doc="damping alpha and excitation beta of the constant-velocity state (library value)")
-    excitation = Param(list[float], default=[0.5, 0.2], names=("alpha", "beta"), ge=0, unit="1/s",
-                       doc="damping alpha and excitation beta of the excitation state (Table 1)")
-    state_ratios = Param(list[float], default=[0.1, 0.4, 0.5], ge=0,
-                         names=("stationary", "constant_velocity", "excitation"),
-                         doc="share of particles in each motion state (normalised; their sum must be > 0)")
-    state_switch_rate = Param(float, default=2.8, ge=0, unit="1/s",
-                              doc="rate at which a particle redraws its motion state")
-    spawn_spread = Param(float, default=5.0, gt=0, le=60, unit="deg",
-                         doc="spread of a new filter's particles around the observation")
     resample_threshold = Param(float, default=0.7, gt=0, le=1,
                                doc="resample when the effective particle count < this x F (eq 34)")
     likelihood_tail = Param(float, default=0.0, ge=0, le=1,
                             doc="weight of eq 31's broad term 0.02 exp(-0.4 d) (paper 0.02; see docs)")
+    states = Uses(ParticleStates)
+    motion_model = Uses(Motion, ignored=_KALMAN_ONLY)
 
     @property
     def cost(self) -> float:
         """Relative CPU per frame (flowears.stages): about 5 for 500 particles, the bookkeeping 1 of it."""
         return 1.0 + 4.0 * self.particles / 500
 
-    def check_params(self) -> list[tuple[str, str]]:
-        problems = super().check_params()
-        if sum(self.state_ratios) <= 0:
-            problems.append(("state_ratios", f"needs a positive sum, got {self.state_ratios!r}: no particle "
-                                             "would have a motion state"))
-        return problems
-
     def make_bank(self, dt: float, rng: np.random.Generator) -> ParticleBank:
-        motion = [self.stationary, self.constant_velocity, self.excitation]
+        states = self.states
+        motion = [states.stationary, states.constant_velocity, states.excitation]
         return ParticleBank(self.particles, dt, alpha=[m[0] for m in motion], beta=[m[1] for m in motion],
-                            ratios=list(self.state_ratios), switch_rate=self.state_switch_rate,
-                            spawn_spread=math.radians(self.spawn_spread),
+                            ratios=list(states.state_ratios), switch_rate=states.state_switch_rate,
+                            spawn_spread=math.radians(self.motion_model.spawn_spread),
                             resample_threshold=self.resample_threshold, tail=self.likelihood_tail, rng=rng)
 
 
-__all__ = ["ParticleFilter", "ParticleBank", "likelihood_kernel", "make_particle_tracker"]
+__all__ = ["ParticleFilter", "ParticleBank", "ParticleStates", "likelihood_kernel", "make_particle_tracker"]

@@ -41,6 +41,7 @@ from typing import Protocol
 import numpy as np
 
 from .assignment import exhaustive_posteriors, pair_and_new_posteriors
+from .groups import Handover, Hypotheses, Lifecycle, Observability, Revival
 
 LOG_4PI = math.log(4.0 * math.pi)
 
@@ -74,41 +75,6 @@ class FilterBank(Protocol):
     # Optional, for revival (a bank without them never revives a track):
     #   snapshot(k) -> object: a copy of filter k's state;
     #   restore(snapshot, frames: int) -> None: append that filter, predicted over ``frames`` frames.
-
-
-@dataclass(frozen=True)
-class TrackerConfig:
-    """Probabilities and times of the multi-source tracker.
-
-    The probabilities are the reference library's; the life-cycle times and levels were chosen on the
-    project's simulated scenes (``docs/blocks/tracking.md``).
-
-    Times are in seconds and converted to frames with the update interval, so that they mean the
-    same at any hop and sample rate.
-    """
-
-    p_false: float = 0.05
-    p_new: float = 0.005
-    p_active_active: float = 0.7
-    p_inactive_active: float = 0.3
-    p_b: float = 0.15
-    p_m: float = 0.85
-    p0: float = 0.5
-    new_threshold: float = 0.1
-    new_min_separation: float = math.radians(10.0)
-    confirm_level: float = 0.5
-    confirm_time: float = 0.05
-    probation_time: float = 0.5
-    evidence_level: float = 0.3
-    delete_time: float = 0.5
-    delete_time_max: float = 1.5
-    establish_time: float = 1.0
-    moving_speed: float = math.radians(25.0)
-    gate: float = 1e-6
-    assignment: str = "gated"
-    revive_time: float = 0.0
-    revive_separation: float = math.radians(10.0)
-    handover_separation: float = 0.0
 
 
 @dataclass
@@ -153,37 +119,55 @@ class TrackerCore:
     ----------
     bank : FilterBank
         The per-source filters (empty at start).
-    config : TrackerConfig
-        Probabilities, thresholds and times.
-    slots : int
-        Track slots S: the most tracks (tentative or confirmed) alive at once.
     dt : float
-        Update interval (seconds between frames).
+        Update interval (seconds between frames); the groups' times are converted to frames of it.
+    lifecycle : Lifecycle
+        Track slots S (the most tracks, tentative or confirmed, alive at once), creation,
+        confirmation and deletion.
+    hypotheses : Hypotheses
+        Priors of a false alarm and a new source (eq 18), gating and the assignment method.
+    observability : Observability
+        Activity and existence probabilities (eqs 19-24).
+    revival : Revival
+        How long, and how near, a deleted track can come back with its id.
+    handover : Handover
+        The hand-over angle (0: off).
     """
 
-    def __init__(self, bank: FilterBank, config: TrackerConfig, slots: int, dt: float) -> None:
+    def __init__(self, bank: FilterBank, dt: float, *, lifecycle: Lifecycle = Lifecycle(),
+                 hypotheses: Hypotheses = Hypotheses(), observability: Observability = Observability(),
+                 revival: Revival = Revival(), handover: Handover = Handover()) -> None:
         self.bank = bank
-        self.cfg = config
-        self.slots = int(slots)
+        self.lifecycle, self.hypotheses, self.observability = lifecycle, hypotheses, observability
+        self.revival, self.handover = revival, handover
+        self.slots = int(lifecycle.slots)
         self.dt = float(dt)
-        self.confirm_frames = frames_for(config.confirm_time, dt)
-        self.probation_frames = frames_for(config.probation_time, dt)
-        self.delete_frames = frames_for(config.delete_time, dt)
-        self.delete_frames_max = max(self.delete_frames, frames_for(config.delete_time_max, dt))
-        self.establish_frames = frames_for(config.establish_time, dt)
+        self.confirm_frames = frames_for(lifecycle.confirm_time, dt)
+        self.probation_frames = frames_for(lifecycle.probation_time, dt)
+        self.delete_frames = frames_for(lifecycle.delete_time, dt)
+        self.delete_frames_max = max(self.delete_frames, frames_for(lifecycle.delete_time_max, dt))
+        self.establish_frames = frames_for(lifecycle.establish_time, dt)
         revivable = callable(getattr(bank, "snapshot", None)) and callable(getattr(bank, "restore", None))
-        self.revive_frames = frames_for(config.revive_time, dt) if config.revive_time > 0 and revivable else 0
-        self._cos_revive = math.cos(config.revive_separation)
-        self._cos_handover = math.cos(config.handover_separation) if config.handover_separation > 0 else None
+        self.revive_frames = frames_for(revival.revive_time, dt) if revival.revive_time > 0 and revivable else 0
+        self._cos_revive = math.cos(math.radians(revival.revive_separation))
+        hand = math.radians(handover.handover_separation)
+        self._cos_handover = math.cos(hand) if hand > 0 else None
+        # the values read every frame, as plain floats (a group's attribute is a dictionary look-up)
+        self._p0, self._p_aa, self._p_ia = observability.p0, observability.p_active_active, \
+            observability.p_inactive_active
+        self._p_b, self._p_m = observability.p_b, observability.p_m
+        self._new_threshold = lifecycle.new_threshold
+        self._confirm_level, self._evidence_level = lifecycle.confirm_level, lifecycle.evidence_level
+        self._moving_speed = math.inf if lifecycle.moving_speed is None else math.radians(lifecycle.moving_speed)
         self.frame = 0                   # frames processed
         self.ghosts: list[Ghost] = []    # deleted confirmed tracks, oldest first
-        self._log_false = math.log(config.p_false) - LOG_4PI
-        self._log_new = math.log(config.p_new) - LOG_4PI
-        self._cos_sep = math.cos(config.new_min_separation)
-        if config.assignment == "exhaustive":
+        self._log_false = math.log(hypotheses.p_false) - LOG_4PI
+        self._log_new = math.log(hypotheses.p_new) - LOG_4PI
+        self._cos_sep = math.cos(math.radians(lifecycle.new_min_separation))
+        if hypotheses.assignment == "exhaustive":
             self._posteriors = lambda h0, h2, pair: exhaustive_posteriors(h0, h2, pair)[::2]
         else:
-            gate = config.gate
+            gate = hypotheses.gate
             self._posteriors = lambda h0, h2, pair: pair_and_new_posteriors(h0, h2, pair, gate=gate)
         self._blank = np.zeros((self.slots, 5))
         self._blank[:, 0] = -1.0
@@ -222,7 +206,6 @@ class TrackerCore:
 
     def _step(self, frame: list[list[float]], norms: list[float], out: np.ndarray) -> None:
         """One frame: potentials as rows of 5 floats, their direction norms; writes the tracks to ``out``."""
-        cfg = self.cfg
         self.frame += 1
         if self.ghosts and self.frame - self.ghosts[0].frame > self.revive_frames:
             self.ghosts = [g for g in self.ghosts if self.frame - g.frame <= self.revive_frames]
@@ -238,8 +221,8 @@ class TrackerCore:
             self.last_p_pair, self.last_p_h2 = _NO_PAIR, _NO_PROB
             return
         if n:
-            p0, pia = cfg.p0, cfg.p_inactive_active
-            gain = cfg.p_active_active - pia
+            p0, pia = self._p0, self._p_ia
+            gain = self._p_aa - pia
             a_prior = [pia + gain * a for a in self.a_post]                                       # eq 20
             e_prior = [s + (1.0 - s) * p0 * e / (1.0 - (1.0 - p0) * e)
                        for s, e in zip(self.p_seen, self.p_exist)]                                # eq 24
@@ -274,7 +257,7 @@ class TrackerCore:
             self.last_p_pair, self.last_p_h2 = p_pair, p_h2
             self.bank.update(obs, p_pair.T, p_seen_arr)
             p_seen = p_seen_arr.tolist()
-            pb, pm = cfg.p_b, cfg.p_m
+            pb, pm = self._p_b, self._p_m
             a_post = []
             for a, s in zip(a_prior, p_seen):
                 a_obs = pb + pm * s                                                               # eq 22
@@ -285,15 +268,14 @@ class TrackerCore:
         else:
             p_h2 = np.exp(log_h2 - np.logaddexp(log_h0, log_h2))
             self.last_p_pair, self.last_p_h2 = np.zeros((nq, 0)), p_h2
-        if nq and np.maximum.reduce(p_h2) > cfg.new_threshold:
+        if nq and np.maximum.reduce(p_h2) > self._new_threshold:
             self._create(obs, p_h2)
         if self.ids:
             self._output(out)
 
     # ----------------------------------------------------------------------------------------------
     def _lifecycle(self, evidence: list[float]) -> None:
-        cfg = self.cfg
-        level, confirm = cfg.confirm_level, cfg.evidence_level
+        level, confirm = self._confirm_level, self._evidence_level
         self.age = age = [a + 1 for a in self.age]
         self.seen = seen = [c + (s >= level) for c, s in zip(self.seen, self.p_seen)]
         got = [e >= confirm for e in evidence]
@@ -306,7 +288,7 @@ class TrackerCore:
         # and back down as the track's speed approaches moving_speed; the speeds are only computed when a
         # deletion depends on them (between the shortest and the longest allowance)
         low, span, establish = self.delete_frames, self.delete_frames_max - self.delete_frames, self.establish_frames
-        top = cfg.moving_speed
+        top = self._moving_speed
         limited = math.isfinite(top)
         ids, drop, speeds = self.ids, [], None
         confirmed = []
@@ -379,8 +361,7 @@ class TrackerCore:
             setattr(self, name, [v for v, k in zip(getattr(self, name), keep) if k])
 
     def _create(self, obs: np.ndarray, p_h2: np.ndarray) -> None:
-        cfg = self.cfg
-        candidates = np.flatnonzero(p_h2 > cfg.new_threshold)
+        candidates = np.flatnonzero(p_h2 > self._new_threshold)
         if not candidates.size or self.bank.n >= self.slots:
             return
         existing = self.bank.positions() if self.bank.n else np.zeros((0, 3))

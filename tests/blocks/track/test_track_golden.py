@@ -2,7 +2,8 @@
 
 The golden holds the output of ``track.ParticleFilter`` (500 particles, seed 0) and ``track.Kalman``
 on a synthetic stream where one source stops (its track is deleted), another starts later and moves,
-and a localizer pads rows with NaN.  On the machine that made it the outputs are bit-identical; the
+and a localizer pads rows with NaN, with the defaults of then (``new_threshold`` 0.1, the cube demo's, now
+set here; the default is the paper's 0.5).  On the machine that made it the outputs are bit-identical; the
 tolerances only leave room for other CPUs' rounding of exp and log (ids must match exactly).
 """
 
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from track_scenes import CUBE_DEMO
 
 from flowears.block import StreamMeta
 from flowears.blocks.track import Kalman, ParticleFilter
@@ -32,7 +34,7 @@ def stream() -> np.ndarray:
 
 @pytest.mark.parametrize("cls, atol", [(ParticleFilter, 1e-4), (Kalman, 1e-7)], ids=["ParticleFilter", "Kalman"])
 def test_tracks_match_the_earlier_code(cls, atol):
-    got = run_block(cls(), {"potentials": stream()}, META, batch=64, seed=0)["tracks"]
+    got = run_block(cls(**CUBE_DEMO), {"potentials": stream()}, META, batch=64, seed=0)["tracks"]
     with np.load(GOLDEN) as ref:
         want = ref[cls.__name__]
     np.testing.assert_array_equal(got[:, :, 0], want[:, :, 0])

@@ -4,24 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from track_scenes import FRAME_DT, all_ids, majority, matched_ids, run, track_error
+from track_scenes import FRAME_DT, all_ids, lifecycle, majority, matched_ids, run, track_error
 
 from flowears.blocks.track import synthetic as sy
+from flowears.blocks.track.groups import Handover, Revival
 from flowears.blocks.track.kalman import make_kalman_tracker
 from flowears.blocks.track.particle_filter import make_particle_tracker
-from flowears.blocks.track.tracker import TrackerConfig, TrackerCore
+from flowears.blocks.track.tracker import TrackerCore
 
 
 def particle(**options):
-    return make_particle_tracker(rng=np.random.default_rng(7), **options)
+    return make_particle_tracker(rng=np.random.default_rng(7), lifecycle=lifecycle(), **options)
 
 
 def kalman(**options):
-    return make_kalman_tracker(**options)
+    return make_kalman_tracker(lifecycle=lifecycle(), **options)
 
 
 def kalman_imm(**options):
-    return make_kalman_tracker(still=(0.5, 0.005), **options)
+    return make_kalman_tracker(still=(0.5, 0.005), lifecycle=lifecycle(), **options)
 
 
 TRACKERS = [pytest.param(particle, id="particle"), pytest.param(kalman, id="kalman"),
@@ -47,7 +48,7 @@ def test_a_talker_back_after_a_long_pause_gets_its_id_back(make):
     # the pause (2.5 s) outlasts the longest allowance (delete_time_max 1.5 s), so the track is deleted
     truth, pot = _talk_pause_talk(2.5)
     for revive, same in ((0.0, False), (3.0, True)):
-        out = run(make(config=TrackerConfig(revive_time=revive)), pot)
+        out = run(make(revival=Revival(revive_time=revive)), pot)
         before, after = _ids_before_after(out, truth)
         assert before >= 1 and after >= 1
         assert (before == after) == same, (revive, before, after)
@@ -59,7 +60,7 @@ def test_a_talker_back_after_a_long_pause_gets_its_id_back(make):
 @pytest.mark.parametrize("make", TRACKERS)
 def test_no_revival_after_revive_time_or_elsewhere(make):
     truth, pot = _talk_pause_talk(2.5)
-    out = run(make(config=TrackerConfig(revive_time=0.5)), pot)        # the track was gone for > 0.5 s
+    out = run(make(revival=Revival(revive_time=0.5)), pot)        # the track was gone for > 0.5 s
     before, after = _ids_before_after(out, truth)
     assert before != after
     # the talker comes back 40 degrees away: a new track, a new id
@@ -67,7 +68,7 @@ def test_no_revival_after_revive_time_or_elsewhere(make):
     moved = truth.copy()
     moved[talk:] = sy.static(70.0, len(truth) - talk, 10.0)
     moved[talk:talk + int(2.5 / FRAME_DT)] = np.nan
-    out = run(make(config=TrackerConfig(revive_time=3.0)), sy.potentials_stream(moved[None], seed=21))
+    out = run(make(revival=Revival(revive_time=3.0)), sy.potentials_stream(moved[None], seed=21))
     before, after = _ids_before_after(out, moved)
     assert before >= 1 and after >= 1 and before != after
 
@@ -80,7 +81,7 @@ def test_a_revived_track_starts_from_its_old_estimate(make):
     back = int(4.5 / FRAME_DT)
     errors = {}
     for revive in (0.0, 3.0):
-        out = run(make(config=TrackerConfig(revive_time=revive)), pot)
+        out = run(make(revival=Revival(revive_time=revive)), pot)
         _, after = _ids_before_after(out, truth)
         err = track_error(out, truth, after)[back:back + int(0.3 / FRAME_DT)]
         errors[revive] = float(np.nanmean(err))
@@ -94,7 +95,7 @@ def test_two_talkers_each_get_their_own_id_back():
     a[talk:talk + pause] = np.nan
     b[talk:talk + pause] = np.nan
     pot = sy.potentials_stream(np.stack([a, b]), seed=25)
-    out = run(kalman_imm(config=TrackerConfig(revive_time=3.0)), pot)
+    out = run(kalman_imm(revival=Revival(revive_time=3.0)), pot)
     for truth in (a, b):
         before, after = _ids_before_after(out, truth)
         assert before >= 1 and before == after
@@ -115,7 +116,7 @@ class _PlainBank:
 
 def test_a_bank_without_snapshots_never_revives():
     truth, pot = _talk_pause_talk(2.5)
-    core = TrackerCore(_PlainBank(), TrackerConfig(revive_time=3.0), 8, FRAME_DT)
+    core = TrackerCore(_PlainBank(), FRAME_DT, lifecycle=lifecycle(), revival=Revival(revive_time=3.0))
     assert core.revive_frames == 0
     before, after = _ids_before_after(run(core, pot), truth)
     assert before >= 1 and after >= 1 and before != after
@@ -139,7 +140,7 @@ def test_a_quiet_track_is_handed_over_to_a_new_one_nearby(make):
     late = back + int(0.25 / FRAME_DT)
     where_it_was = sy.static(30.0, 1, 10.0)[0]
     for separation in (0.0, 25.0):
-        out = run(make(config=TrackerConfig(handover_separation=np.radians(separation))), pot)
+        out = run(make(handover=Handover(handover_separation=separation)), pot)
         rows = out[late:]
         on = rows[..., 0] >= 0
         lingering = on & (sy.angle_deg(rows[..., 1:4], where_it_was) < 8.0)

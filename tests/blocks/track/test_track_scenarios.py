@@ -5,20 +5,20 @@ import time
 
 import numpy as np
 import pytest
-from track_scenes import FRAME_DT, all_ids, majority, matched_ids, run, track_error
+from track_scenes import FRAME_DT, all_ids, lifecycle, majority, matched_ids, run, track_error
 
 from flowears.blocks.track import synthetic as sy
 from flowears.blocks.track.kalman import make_kalman_tracker
 from flowears.blocks.track.particle_filter import make_particle_tracker
-from flowears.blocks.track.tracker import TrackerConfig
 
 
 def particle(**options):
-    config = options.pop("config", None)
-    return make_particle_tracker(rng=np.random.default_rng(7), config=config, **options)
+    options.setdefault("lifecycle", lifecycle())
+    return make_particle_tracker(rng=np.random.default_rng(7), **options)
 
 
 def kalman(**options):
+    options.setdefault("lifecycle", lifecycle())
     return make_kalman_tracker(**options)
 
 
@@ -73,7 +73,7 @@ def test_crossing_sources_keep_their_ids(make, seed):
 def test_source_that_stops_is_deleted_after_the_configured_time(make):
     frames, stop, delete_time = 450, 150, 1.0
     a, b = sy.static(0.0, frames, stop=stop), sy.static(100.0, frames, 20.0)
-    out = run(make(config=TrackerConfig(delete_time=delete_time, delete_time_max=delete_time)),
+    out = run(make(lifecycle=lifecycle(delete_time=delete_time, delete_time_max=delete_time)),
               sy.potentials_stream(np.stack([a, b]), seed=13))
     id_a = majority(matched_ids(out, a)[:stop])
     id_b = majority(matched_ids(out, b))
@@ -172,7 +172,7 @@ def test_low_probability_potentials_alone_do_not_keep_a_track(make):
     late[:, [0, 2]] = late[:, [2, 0]]                        # the source's row becomes q = 2
     late[:, 0, 3:] = [0.1, sy.eq6_probability(0.1)]          # a weak first peak elsewhere
     late[:, 2, 3:] = [0.0, 0.16]
-    out = run(make(config=TrackerConfig(delete_time_max=1.0, moving_speed=math.inf)), pot)
+    out = run(make(lifecycle=lifecycle(delete_time_max=1.0, moving_speed=None)), pot)
     alive = np.flatnonzero((out[:, :, 0] == 1).any(axis=1))
     assert 0.9 <= (alive[-1] + 1 - stop) * FRAME_DT <= 1.15
 

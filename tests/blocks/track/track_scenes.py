@@ -4,9 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from flowears.blocks.track.groups import Lifecycle
 from flowears.blocks.track.synthetic import angle_deg
 
 FRAME_DT = 512 / 48000      # seconds per frame at the default 48 kHz, hop 512
+# The synthetic streams were tuned with the C library's cube-demo threshold (graphs/manyears.yaml's too);
+# the block default is the paper's 0.5.
+CUBE_DEMO = {"new_threshold": 0.1}
+
+
+def lifecycle(**changes) -> Lifecycle:
+    """The tests' life cycle: the group's defaults, the cube demo's ``new_threshold``, and ``changes``."""
+    return Lifecycle(**{**CUBE_DEMO, **changes})
 
 
 def run(tracker, potentials: np.ndarray) -> np.ndarray:
