@@ -5,10 +5,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import signal
 import sys
 import textwrap
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +30,8 @@ tracking, separation...) wired together.
 """
 
 # Subcommands that live with their domain; each module has register(subparsers).
-EXTRA_COMMANDS = ("flowears.sim.cli", "flowears.evaluate.cli", "flowears.plot.cli", "flowears.live_cli")
+EXTRA_COMMANDS = ("flowears.sim.cli", "flowears.evaluate.cli", "flowears.plot.cli", "flowears.live_cli",
+                  "flowears.batch.cli")
 
 
 def _pairs(items: list[str] | None, flag: str) -> dict[str, Any]:
@@ -49,11 +53,116 @@ def _add_graph_options(p: argparse.ArgumentParser) -> None:
                    help="override a block parameter, e.g. --set loc.count=2")
 
 
-def cmd_run(ns: argparse.Namespace) -> int:
+@dataclass
+class RunOutcome:
+    """How one run into a run folder ended (what ``flowears run`` reports and ``flowears batch`` records).
+
+    Attributes
+    ----------
+    status : {"complete", "interrupted", "failed"}
+        As written in ``run.json``.
+    exit_code : int
+        What ``flowears run`` exits with: 0, 128 + the signal, or 1.
+    error : str or None
+        The failed run's error.
+    result : flowears.scheduler.RunResult or None
+        None when the run failed.
+    checked : flowears.check.CheckedGraph
+    tap_file : pathlib.Path or None
+        Where the taps went.
+    """
+
+    status: str
+    exit_code: int
+    error: str | None
+    result: Any
+    checked: Any
+    tap_file: Path | None = None
+
+
+def execute_run(graph: str, args: dict[str, Any], sets: dict[str, Any], outdir: Path, *, overwrite: bool = False,
+                taps: list[str] | tuple[str, ...] = (), tap_file: str | Path | None = None, batch: int = 64,
+                processes: int | None = None, seconds: float | None = None, progress: bool | None = False,
+                log: Callable[[str], None] | None = None, contained: bool = False) -> RunOutcome:
+    """Load a graph and run it into the run folder ``outdir`` with its ``run.json``: ``flowears run``'s work.
+
+    The run-folder rules (:mod:`flowears.outputs`) are checked before anything is written.
+
+    Parameters
+    ----------
+    graph : str
+        The graph file, as recorded in ``run.json``.
+    args, sets : dict
+        Graph arguments and ``block.param`` overrides.
+    outdir : pathlib.Path
+        The run folder.
+    overwrite : bool
+        Replace an earlier run in ``outdir`` (and existing outputs outside it).
+    taps, tap_file, batch, processes : see :func:`flowears.api.run`
+        ``tap_file`` defaults to ``outdir/taps.npz`` when there are taps.
+    seconds : float, optional
+        Stop after this many seconds of input (above 0; the caller checks).
+    progress : bool or None
+        The progress bar: None on a terminal only.
+    log : callable, optional
+        Told that the run starts (after ``run.json`` is written).
+    contained : bool
+        Refuse outputs outside ``outdir`` (``flowears batch``: runs must not share a file).
+
+    Raises
+    ------
+    flowears.diagnostics.GraphError
+        The graph does not load or check.
+    flowears.outputs.OutputError
+        An output would lose data or cannot be written; nothing was written.
+    """
     from flowears import api
     from flowears.outputs import OutputError, PlannedOutput, planned_outputs, prepare_run_folder, run_inputs
     from flowears.runinfo import RunRecord
     from flowears.scheduler import RunError
+
+    checked = api.load(graph, args, sets)
+    tap_file = Path(tap_file) if tap_file else (outdir / "taps.npz" if taps else None)
+    outputs = planned_outputs(checked, outdir)
+    if tap_file is not None:
+        outputs.append(PlannedOutput("(run)", "--tap-file", Path(tap_file).resolve(), "file", None))
+    if contained:
+        folder = Path(os.path.abspath(outdir))
+        outside = [o.describe() for o in outputs if o.path != folder and folder not in o.path.parents]
+        if outside:
+            raise OutputError(f"{', '.join(outside)} would be written outside the run folder, by every run of "
+                              f"the batch; give the graph relative output paths")
+    prepare_run_folder(outdir, outputs, run_inputs(checked), overwrite=overwrite)
+    max_frames = None
+    if seconds is not None:
+        src = checked.out_specs[checked.sources[0]]
+        meta = next(iter(src.values())).meta
+        max_frames = max(1, int(seconds * meta.sample_rate / meta.hop))
+    record = RunRecord(outdir, graph, args, sets, checked)
+    record.started()
+    if log is not None:
+        log(f"flowears: running {graph}; outputs in {outdir}/")
+    try:
+        result = api.run(checked, taps=taps, batch=batch, output_dir=outdir, progress=progress,
+                         tap_file=tap_file, max_frames=max_frames, processes=processes)
+    except RunError as exc:
+        record.failed(str(exc))
+        return RunOutcome("failed", 1, str(exc), None, checked, tap_file)
+    except BaseException as exc:
+        record.failed(f"{type(exc).__name__}: {exc}")
+        raise
+    record.finished(result)
+    if result.interrupted:
+        return RunOutcome("interrupted", 128 + int(result.stop_signal), None, result, checked, tap_file)
+    return RunOutcome("complete", 0, None, result, checked, tap_file)
+
+
+def _say(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+def cmd_run(ns: argparse.Namespace) -> int:
+    from flowears.outputs import OutputError
 
     if ns.seconds is not None and not ns.seconds > 0:  # before anything is read or written
         return _usage(f"--seconds {ns.seconds:g}: give a duration above 0 seconds, or leave it out to run "
@@ -61,38 +170,18 @@ def cmd_run(ns: argparse.Namespace) -> int:
     args, sets = _pairs(ns.arg, "-a"), _pairs(ns.sets, "--set")
     if ns.record:
         sets.update(_record_sets(ns.graph, args, sets, ns.record))
-    checked = api.load(ns.graph, args, sets)
     outdir = Path(ns.outdir) if ns.outdir else Path("out") / Path(ns.graph).stem
-    tap_file = Path(ns.tap_file) if ns.tap_file else (outdir / "taps.npz" if ns.tap else None)
-    outputs = planned_outputs(checked, outdir)
-    if tap_file is not None:
-        outputs.append(PlannedOutput("(run)", "--tap-file", Path(tap_file).resolve(), "file", None))
     try:
-        prepare_run_folder(outdir, outputs, run_inputs(checked), overwrite=ns.overwrite)
+        outcome = execute_run(ns.graph, args, sets, outdir, overwrite=ns.overwrite, taps=ns.tap or [],
+                              tap_file=ns.tap_file, batch=ns.batch, processes=ns.processes, seconds=ns.seconds,
+                              progress=None if not ns.quiet else False, log=None if ns.quiet else _say)
     except OutputError as exc:
         print(f"flowears: error: {exc}", file=sys.stderr)
         return 2
-    max_frames = None
-    if ns.seconds is not None:
-        src = checked.out_specs[checked.sources[0]]
-        meta = next(iter(src.values())).meta
-        max_frames = max(1, int(ns.seconds * meta.sample_rate / meta.hop))
-    record = RunRecord(outdir, ns.graph, args, sets, checked)
-    record.started()
-    if not ns.quiet:
-        print(f"flowears: running {ns.graph}; outputs in {outdir}/", file=sys.stderr)
-    try:
-        result = api.run(checked, taps=ns.tap or [], batch=ns.batch, output_dir=outdir,
-                         progress=None if not ns.quiet else False, tap_file=tap_file, max_frames=max_frames,
-                         processes=ns.processes)
-    except RunError as exc:
-        record.failed(str(exc))
-        print(f"flowears: error: {exc}", file=sys.stderr)
+    if outcome.status == "failed":
+        print(f"flowears: error: {outcome.error}", file=sys.stderr)
         return 1
-    except BaseException as exc:
-        record.failed(f"{type(exc).__name__}: {exc}")
-        raise
-    record.finished(result)
+    result = outcome.result
     if ns.profile:
         print(result.profile_table())
     if not ns.quiet:
@@ -103,9 +192,9 @@ def cmd_run(ns: argparse.Namespace) -> int:
             rtf = f"real-time factor {result.real_time_factor:.3f}"
         print(f"flowears: {state} {result.audio_seconds:.2f} s of audio in {result.wall_seconds:.2f} s ({rtf})",
               file=sys.stderr)
-        if tap_file:
-            print(f"flowears: taps saved to {tap_file}", file=sys.stderr)
-    return 128 + int(result.stop_signal) if result.interrupted else 0
+        if outcome.tap_file:
+            print(f"flowears: taps saved to {outcome.tap_file}", file=sys.stderr)
+    return outcome.exit_code
 
 
 def _usage(message: str) -> int:
