@@ -1,4 +1,4 @@
-"""Per-frame cost of sep.Gss, sep.PostFilter and sep.DelayAndSum against naive per-bin loops.
+"""Per-frame cost of sep.Gss, sep.Mvdr, sep.DelayAndSum and sep.PostFilter; naive per-bin loops beside.
 
     python benchmarks/bench_separation.py [--frames 400] [--sources 2] [--array cube8]
     python benchmarks/bench_separation.py --taps run/taps.npz --against HEAD~3
@@ -35,7 +35,7 @@ import scipy.special
 
 from flowears.arrays import MicArray
 from flowears.block import StreamMeta
-from flowears.blocks.sep import DelayAndSum, Gss, PostFilter
+from flowears.blocks.sep import DelayAndSum, Gss, Mvdr, PostFilter
 from flowears.blocks.sep.gss import GeometricSourceSeparation, adapt_per_bin
 from flowears.blocks.sep.postfilter import MultiSourcePostFilter
 from flowears.blocks.sep.steering import Steering
@@ -237,12 +237,13 @@ def main() -> None:
         rows.append((name, best_time(go, args.repeat) / t_total * 1e3))
 
     run("sep.Gss", Gss(), {"spectra": x, "tracks": trk})
+    run("sep.Mvdr", Mvdr(), {"spectra": x, "tracks": trk})
     run("sep.DelayAndSum", DelayAndSum(), {"spectra": x, "tracks": trk})
     run("sep.PostFilter", PostFilter(), {"separated": sep["sep.Gss"]["separated"], "tracks": trk})
 
     # Baselines: the same equations bin by bin, on the first frames, compared with the blocks.
     defaults = Gss()
-    st = Steering(arr.positions, fs, n, defaults.speed_of_sound, defaults.distance)
+    st = Steering(arr.positions, fs, n, defaults.speed_of_sound, defaults.near_field)
     nb = args.baseline_frames
     y_ref = np.zeros((nb, args.sources, n // 2 + 1), np.complex64)
 

@@ -14,6 +14,7 @@ args:
   potentials: {default: 4, doc: potential sources per frame (Q)}
   e_t: {default: 0.0015, doc: beamformer energy threshold of eq 6 (normalised energy scale; docs/blocks/localization.md)}
   f_high: {default: 6000, doc: "highest frequency localized, Hz (clipped to Nyquist); boards a few cm across do better up to Nyquist"}
+  source_distance: {default: 1.6, doc: "distance of the modelled talkers from the microphones' centroid, m, for localization and separation (null: plane waves)"}
 blocks:
   src:      {type: io.AudioInput, input: "${input}", array: "${array}", hop: "${hop}"}
   stft:     {type: dsp.Stft, frame: "${frame}"}
@@ -51,7 +52,9 @@ blocks:
   # (`flowears blocks track.ParticleFilter` says why).
   track:    {type: track.Kalman, delete_time: 0.35, slots: 12, still_motion: [0.5, 0.005], revive_time: 3.0,
              handover_separation: 25, new_threshold: 0.1}   # or track.ParticleFilter
-  sep:      {type: sep.Gss}
+  # the separator steers with the localizer's model (blocks/geometry.py): spherical waves from source_distance
+  # metres from the microphones' centroid; or sep.Mvdr, sep.DelayAndSum (same lines). docs/blocks/separation.md.
+  sep:      {type: sep.Gss, source_distance: "${source_distance}"}
   post:     {type: sep.PostFilter}
   sep_wave: {type: dsp.SourceIstft}
   post_wave: {type: dsp.SourceIstft}

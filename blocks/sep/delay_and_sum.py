@@ -6,7 +6,9 @@ import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
 from flowears.block import Block, BlockError, RunContext, StreamMeta
-from flowears.blocks.sep.steering import Steering, array_from, check_stream
+from flowears.blocks.geometry import NearField
+from flowears.blocks.sep.steering import Steering, array_from, check_stream, near_field_problems
+from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import In, Out, SourceSpectra, Spectra, Tracks
 
@@ -45,12 +47,11 @@ class DelayAndSum(Block):
 
     array = Param(MicArray, default=None, doc="microphone geometry; default: the array carried by the stream")
     speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
-    distance = Param(float, default=2.0, gt=0, nullable=True, unit="m",
-                     doc="source distance of the spherical-wave steering model; null: far field")
+    near_field = Uses(NearField)   # the localizers' steering model: one line of the graph sets both
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(meta, self.type_name)
-        array_from(self.array, meta, self.type_name)
+        near_field_problems(self.near_field, array_from(self.array, meta, self.type_name))
         return meta
 
     def sizes(self, meta: StreamMeta) -> dict[str, int]:
@@ -64,7 +65,7 @@ class DelayAndSum(Block):
             raise BlockError(f"{self.type_name}: the array {arr.name} has {arr.count} microphones but the "
                              f"spectra have M={ctx.sizes['M']}")
         self._steer = Steering(arr.positions, meta.sample_rate, meta.frame_length, self.speed_of_sound,
-                               self.distance)
+                               self.near_field)
         self._nyquist = meta.frame_length % 2 == 0
 
     def process(self, spectra: np.ndarray, tracks: np.ndarray) -> dict[str, np.ndarray]:

@@ -22,9 +22,9 @@ What differs from the paper (docs/blocks/separation.md gives the reasons):
   ``(Ryy - diag Ryy) Y`` reduces to, without S x S matrices.
 * A new source's row is initialised with the regularised pseudo-inverse of ``A``,
   the fixed point of the geometric and shrinkage terms, rather than delay-and-sum.
-* Delays are fractional, for a point source at a nominal ``distance`` (2 m; ``null``
-  for plane waves); every bin (DC and Nyquist included) is processed once; the DC and
-  Nyquist outputs are made real.
+* Delays are fractional, from the localizers' propagation model (``NearField``: plane waves, or point
+  sources at ``source_distance`` from the microphones' centroid; blocks/geometry.py); every bin (DC and
+  Nyquist included) is processed once; the DC and Nyquist outputs are made real.
 """
 
 from __future__ import annotations
@@ -33,7 +33,16 @@ import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
 from flowears.block import Block, BlockError, RunContext, StreamMeta
-from flowears.blocks.sep.steering import Steering, array_from, check_stream, slot_changes, slot_runs
+from flowears.blocks.geometry import NearField
+from flowears.blocks.sep.steering import (
+    Steering,
+    array_from,
+    check_stream,
+    near_field_problems,
+    slot_changes,
+    slot_runs,
+)
+from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import In, Out, SourceSpectra, Spectra, Tracks
 
@@ -314,13 +323,11 @@ class Gss(Block):
     init = Param(str, default="pinv", choices=("pinv", "das"),
                  doc="a new source's unmixing row: regularised pseudo-inverse of A, or delay-and-sum")
     speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
-    distance = Param(float, default=2.0, gt=0, nullable=True, unit="m",
-                     doc="source distance of the spherical-wave model of A (tracks give directions only); "
-                         "null: far field (plane waves)")
+    near_field = Uses(NearField)   # the localizers' steering model: one line of the graph sets both
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(meta, self.type_name)
-        array_from(self.array, meta, self.type_name)
+        near_field_problems(self.near_field, array_from(self.array, meta, self.type_name))
         return meta
 
     def check_params(self) -> list[tuple[str, str]]:
@@ -341,7 +348,7 @@ class Gss(Block):
             raise BlockError(f"{self.type_name}: the array {arr.name} has {arr.count} microphones but the "
                              f"spectra have M={m}")
         steering = Steering(arr.positions, meta.sample_rate, meta.frame_length, self.speed_of_sound,
-                            self.distance)
+                            self.near_field)
         if steering.k != k:
             raise BlockError(f"{self.type_name}: K={k} does not match the frame length {meta.frame_length}")
         self._gss = GeometricSourceSeparation(steering, ctx.sizes["S"], self.mu, self.j1_weight,

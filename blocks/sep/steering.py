@@ -1,27 +1,26 @@
-"""Far-field steering vectors and the track-slot bookkeeping shared by the separation blocks."""
+"""Steering vectors (the library's one propagation model) and the track-slot bookkeeping of the separators."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
-from flowears.block import BlockError, StreamMeta
+from flowears.block import BlockError, ParamProblems, StreamMeta
+from flowears.blocks.geometry import NearField, path_lengths
 
 _BLOCK = 32  # bins per block of the two-level phase table
 
 
 class Steering:
-    """Far-field steering vectors ``a_m(k)`` of an array, laid out source-major with bins last.
+    """Steering vectors ``a_m(k)`` of an array, laid out source-major with bins last.
 
-    A plane wave from unit direction ``u`` reaches microphone ``m`` (position ``p_m``)
-    ``u . p_m / c`` seconds before the array centre, i.e. with a delay of
-    ``tau_m = -u . p_m fs / c`` samples (:meth:`flowears.arrays.MicArray.delays`). With the
-    contract's STFT (``X = rfft(w x)``) that delay multiplies bin ``k`` by
-    ``exp(-j 2 pi k tau_m / N)``, so ``a_m(k) = exp(+j omega_k u . p_m / c)`` with
-    ``omega_k = 2 pi k fs / N``. Delays are fractional (no rounding to whole samples).
-    With ``distance`` the source is a point at that distance in direction ``u`` and the path
-    difference ``u . p_m`` becomes ``r - |r u - p_m|`` (the tracks give no distance, so it is a
-    nominal one; the phases only, no 1/r amplitude).
+    The paths come from :func:`flowears.blocks.geometry.path_lengths`, the propagation model the
+    localizers use, with its reference point (the microphones' centroid) and its ``near_field``
+    (plane waves, or point sources at ``source_distance`` from the centroid). A path ``d_m`` metres
+    longer than the centroid's delays microphone ``m`` by ``d_m fs / c`` samples; with the contract's
+    STFT (``X = rfft(w x)``) that multiplies bin ``k`` by ``exp(-j omega_k d_m / c)``,
+    ``omega_k = 2 pi k fs / N``, so a unit-gain beamformer outputs the source as it would be heard at
+    the centroid. Delays are fractional (no rounding to whole samples).
 
     Parameters
     ----------
@@ -33,18 +32,18 @@ class Steering:
         FFT size N; ``K = N // 2 + 1`` bins.
     c : float
         Speed of sound, m/s.
-    distance : float, optional
-        Source distance of a spherical-wave model, metres; ``None``: far field.
+    near_field : NearField, optional
+        The propagation model (default: plane waves).
     """
 
     def __init__(self, positions: np.ndarray, sample_rate: float, frame_length: int,
-                 c: float = SPEED_OF_SOUND, distance: float | None = None) -> None:
+                 c: float = SPEED_OF_SOUND, near_field: NearField | None = None) -> None:
         self.positions = np.asarray(positions, dtype=np.float64)
-        self.distance = distance
+        self.near_field = near_field if near_field is not None else NearField()
         self.m = self.positions.shape[0]
         self.k = frame_length // 2 + 1
-        # Phase per bin and per metre of path difference. exp(j w_k d) for k = 32 i + j is computed as
-        # exp(j 32 i w_1 d) exp(j j w_1 d): 48 sines and cosines per microphone instead of K.
+        # Phase per bin and per metre of path. exp(-j w_k d) for k = 32 i + j is computed as
+        # exp(-j 32 i w_1 d) exp(-j j w_1 d): 48 sines and cosines per microphone instead of K.
         self._w1 = 2 * np.pi * sample_rate / (frame_length * c)
         n_hi = -(-self.k // _BLOCK)
         self._grid = np.concatenate([np.arange(n_hi) * float(_BLOCK), np.arange(_BLOCK)]).astype(np.float32)
@@ -69,12 +68,9 @@ class Steering:
         d = np.asarray(directions, dtype=np.float64)
         norm = np.linalg.norm(d, axis=-1, keepdims=True)
         d = np.divide(d, norm, out=np.zeros_like(d), where=norm > 0)
-        if self.distance is None:
-            path = d @ self.positions.T                                    # (S, M) metres ahead of the centre
-        else:  # a point source at that distance: r - |r u - p_m|
-            r = self.distance
-            path = r - np.linalg.norm(r * d[:, None, :] - self.positions[None], axis=-1)
-        theta = (path * self._w1).astype(np.float32)                        # phase step per bin, rad
+        path = path_lengths(d, self.positions, self.near_field)            # (S, M) metres behind the centroid
+        path *= norm > 0                                                    # no direction: no delay
+        theta = (path * -self._w1).astype(np.float32)                       # phase step per bin, rad
         angle = theta[:, :, None] * self._grid                            # float32: ~1e-5 rad at 500 rad
         table = np.empty(angle.shape, np.complex64)
         np.cos(angle, out=table.real)
@@ -85,6 +81,13 @@ class Steering:
             return np.ascontiguousarray(full[:, :, : self.k])
         out[...] = full[:, :, : self.k].reshape(out.shape)
         return out
+
+
+def near_field_problems(near_field: NearField, arr: MicArray) -> None:
+    """Raise :class:`ParamProblems` at ``source_distance`` when the model puts the sources inside ``arr``."""
+    why = near_field.check_array(arr.positions)
+    if why is not None:
+        raise ParamProblems([("source_distance", why)])
 
 
 def array_from(block_array: MicArray | None, meta: StreamMeta, who: str) -> MicArray:

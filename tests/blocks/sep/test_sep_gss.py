@@ -7,8 +7,9 @@ import pytest
 from sep_mixtures import direction, mixture, plane_wave, sir_db, tracks
 
 from flowears.arrays import MicArray
-from flowears.block import BlockError, StreamMeta
-from flowears.blocks.sep import DelayAndSum, Gss
+from flowears.block import BlockError, ParamProblems, StreamMeta
+from flowears.blocks.geometry import NearField, path_lengths
+from flowears.blocks.sep import DelayAndSum, Gss, Mvdr
 from flowears.blocks.sep.delay_and_sum import delay_and_sum
 from flowears.blocks.sep.gss import GeometricSourceSeparation, adapt_per_bin
 from flowears.blocks.sep.steering import Steering
@@ -33,22 +34,41 @@ def separate_with_components(sep, mix: dict, trk: np.ndarray):
     return out, comps
 
 
-def test_steering_vectors_match_the_array_delays():
-    for name in ("cube8", "manyears_robot8"):
+def test_steering_vectors_match_the_array_delays_from_the_centroid():
+    k = np.arange(513)
+    for name in ("cube8", "manyears_robot8"):     # the robot array's centroid is 0.36 m below its origin
         arr = MicArray.from_param(name)
         st = Steering(arr.positions, 48000, 1024)
         u = np.array([direction(20, 30), direction(-135, -10)])
         a = st.vectors(u * 3.0)                                  # not normalised on purpose
-        want = np.array([plane_wave(arr, ui, 48000, 1024) for ui in u])
+        # MicArray.delays are from the origin; the steering's reference is the centroid c: u . c / 343 earlier
+        lead = u @ arr.positions.mean(axis=0) * 48000 / 343.0
+        want = np.array([plane_wave(arr, ui, 48000, 1024) * np.exp(-2j * np.pi * li * k / 1024)
+                         for ui, li in zip(u, lead)])
         assert a.shape == (2, 8, 513) and a.dtype == np.complex64
         np.testing.assert_allclose(a, want, atol=5e-5)
-    # spherical waves from a point 1.5 m away: path difference r - |r u - p_m|
-    arr = MicArray.from_param("cube8")
-    u = direction(20, 30)
-    near = Steering(arr.positions, 48000, 1024, distance=1.5).vectors(u[None])[0]
-    path = 1.5 - np.linalg.norm(1.5 * u - arr.positions, axis=1)
-    want = np.exp(2j * np.pi * np.outer(path, np.arange(513)) * 48000 / (343.0 * 1024))
-    np.testing.assert_allclose(near, want, atol=5e-5)
+        assert np.all(st.vectors(np.zeros((1, 3))) == 1)         # no direction: no delay
+    # spherical waves from a point 1.5 m from the centroid c: path difference r - |c + r u - p_m|
+    for name in ("cube8", "manyears_robot8"):
+        arr = MicArray.from_param(name)
+        u = direction(20, 30)
+        near = Steering(arr.positions, 48000, 1024, near_field=NearField(source_distance=1.5)).vectors(u[None])[0]
+        path = 1.5 - np.linalg.norm(arr.positions.mean(axis=0) + 1.5 * u - arr.positions, axis=1)
+        want = np.exp(2j * np.pi * np.outer(path, k) * 48000 / (343.0 * 1024))
+        np.testing.assert_allclose(near, want, atol=5e-5)
+        np.testing.assert_allclose(near, np.exp(-2j * np.pi * np.outer(path_lengths(u, arr.positions, NearField(
+            source_distance=1.5)), k) * 48000 / (343.0 * 1024)), atol=5e-5)
+
+
+def test_separators_take_the_localizers_near_field_group_and_check_it_against_the_array():
+    for block_type in (Gss, Mvdr, DelayAndSum):
+        block = block_type(source_distance=1.6)
+        assert block.near_field == NearField(source_distance=1.6)
+        assert block_type().near_field.source_distance is None      # plane waves, as the localizers' default
+        meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=MicArray.from_param("cube8"))
+        with pytest.raises(ParamProblems) as exc:
+            block_type(source_distance=0.2).derive(meta)              # inside the 0.28 m reach of the cube
+        assert exc.value.problems[0][0] == "source_distance"
 
 
 def test_vectorised_step_matches_the_per_bin_equations():
@@ -164,7 +184,7 @@ def chirp_spectra(arr: MicArray, sample_rate: float, n: int, seconds: float, u: 
     return (s[:, None, :] * plane_wave(arr, u, sample_rate, n)[None]).astype(np.complex64)
 
 
-@pytest.mark.parametrize("block_type", [Gss, DelayAndSum])
+@pytest.mark.parametrize("block_type", [Gss, Mvdr, DelayAndSum])
 def test_no_nan_on_a_chirp_on_silence_and_on_extreme_levels(block_type):
     arr = MicArray.from_param("cube8")
     x = chirp_spectra(arr, 48000, 1024, 2.0, direction(45, 20))
@@ -182,7 +202,7 @@ def test_no_nan_on_a_chirp_on_silence_and_on_extreme_levels(block_type):
     assert np.abs(late).max() > 0.1 * np.abs(x[t_total - 8:t_total, 0, -40:]).max()
 
 
-@pytest.mark.parametrize("block_type", [Gss, DelayAndSum])
+@pytest.mark.parametrize("block_type", [Gss, Mvdr, DelayAndSum])
 def test_batch_invariance(block_type):
     mix = mixture(frames=130, seed=5)
     u = mix["u"]
@@ -234,7 +254,7 @@ def test_crossing_sources_stay_finite_and_bounded():
     trk = tracks(t_total, [(1, direction(30)), (2, direction(-30))])
     az = np.concatenate([np.linspace(30, -30, t_total // 2), np.full(t_total - t_total // 2, -30.0)])
     trk[:, 0, 1:4] = [direction(a) for a in az]                  # slot 0 sweeps onto slot 1's direction
-    for block in (Gss(), Gss(regularization=0.0), DelayAndSum()):
+    for block in (Gss(), Gss(regularization=0.0), Mvdr(), DelayAndSum()):
         out = run_block(block, {"spectra": mix["x"], "tracks": trk}, mix["meta"])["separated"]
         assert np.isfinite(out).all()
         # never louder than the microphones by more than the regularised white-noise gain allows
