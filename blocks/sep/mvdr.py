@@ -240,7 +240,7 @@ class Mvdr(Block):
     changes starts again from the geometry; empty slots output zeros.
     """
 
-    cost = 6.0  # relative CPU per frame (flowears.stages), two sources; grows with their number
+    cost = 20.0  # relative CPU per frame (flowears.stages; Gss 3.7): measured 6 times Gss with two sources
 
     spectra = In(Spectra("M", "K"), doc="microphone spectra (from dsp.Stft)")
     tracks = In(Tracks("S"), doc="tracked sources: the directions to separate")
