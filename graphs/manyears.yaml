@@ -29,7 +29,8 @@ blocks:
   # f_high 6000 Hz, where the finer lobes localize better on both arrays. Measured on the five scenes
   # (docs/manyears.md): hard median 1.16 -> 0.72 deg, static 0.23 -> 0.19, four sources 0.61 -> 0.28,
   # moving B 1.36 -> 0.93, moving A 1.30 -> 1.22; every floor kept.
-  loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}", source_distance: 1.6, f_high: "${f_high}"}
+  loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}", source_distance: "${source_distance}",
+             f_high: "${f_high}"}
   # delete_time 0.35 s (block default 0.5): a track without established evidence goes after 0.35 s without it;
   # talkers' tracks still outlive sentence pauses (the allowance grows to delete_time_max with evidence), while
   # the short tracks on reflections and reverberation tails, more confident with alpha_d 0.15, go sooner.
