@@ -21,7 +21,7 @@ from flowears.sim.speech import espeak_version
 __getattr__ = lazy_attributes("flowears.sim", {"simulate": "generate", "SimResult": "generate"})
 
 __all__ = ["SimResult", "Scene", "SceneError", "simulate", "load_scene", "demo_input", "demo_scene",
-           "cache_dir", "simulate_cached"]
+           "cache_dir", "cached_folder", "is_simulated", "simulate_cached"]
 
 
 def cache_dir() -> Path:
@@ -35,10 +35,18 @@ def demo_scene() -> Path:
     return DATA_ROOT / "tests" / "scenes" / "static.yaml"
 
 
+# Modules that cache, write or drive scene files but do not render them: a generated scene is hashed by
+# its own bytes, so editing these must not throw away every cached simulation.
+_NOT_RENDERING = frozenset({"__init__.py", "__main__.py", "cli.py", "sentences.py", "suite.py", "suite_gen.py",
+                            "suite_spec.py"})
+
+
 def _code_version() -> str:
-    """A digest of the simulator's own sources and of the speech engine it would use."""
+    """A digest of the simulator's rendering sources and of the speech engine it would use."""
     h = hashlib.sha256()
     for path in sorted(Path(__file__).parent.glob("*.py")):
+        if path.name in _NOT_RENDERING:
+            continue
         h.update(path.name.encode() + b"\0" + path.read_bytes())
     h.update((espeak_version() or "no-espeak").encode())
     try:
@@ -48,17 +56,12 @@ def _code_version() -> str:
     return h.hexdigest()
 
 
-def simulate_cached(scene_path: str | Path, seed: int | None = None, name: str | None = None) -> Path:
-    """Simulate a scene once into the cache and reuse the result (for demos and graph regression tests).
+def cached_folder(scene_path: str | Path, seed: int | None = None, name: str | None = None) -> Path:
+    """The folder :func:`simulate_cached` uses for a scene, whether or not it exists yet.
 
-    The folder is ``<cache>/<name>-<digest>/`` (``name`` defaults to the scene file's stem) where the
-    digest covers the scene file, the sound files it plays, the seed and the simulator's code
+    ``<cache>/<name>-<digest>/`` (``name`` defaults to the scene file's stem) where the digest covers
+    the scene file, the sound files it plays, the seed and the simulator's rendering code
     (:func:`cache_dir` gives ``<cache>``).
-
-    Returns
-    -------
-    pathlib.Path
-        The output folder (mixture.wav, truth.json, sources/).
     """
     scene_path = Path(scene_path)
     scene = load_scene(scene_path)
@@ -67,10 +70,29 @@ def simulate_cached(scene_path: str | Path, seed: int | None = None, name: str |
     for src in scene.sources:
         if src.signal is not None:
             h.update(src.signal.file.read_bytes())
-    root = cache_dir()
-    folder = root / f"{name or scene_path.stem}-{h.hexdigest()[:16]}"
-    if (folder / "mixture.wav").is_file() and (folder / "truth.json").is_file():
+    return cache_dir() / f"{name or scene_path.stem}-{h.hexdigest()[:16]}"
+
+
+def is_simulated(folder: Path) -> bool:
+    """Whether a simulator output folder is complete (its mixture and truth written)."""
+    return (folder / "mixture.wav").is_file() and (folder / "truth.json").is_file()
+
+
+def simulate_cached(scene_path: str | Path, seed: int | None = None, name: str | None = None) -> Path:
+    """Simulate a scene once into the cache and reuse the result (for demos and graph regression tests).
+
+    The folder is :func:`cached_folder`'s: ``<cache>/<name>-<digest>/``, the digest covering the scene
+    file, the sound files it plays, the seed and the simulator's rendering code.
+
+    Returns
+    -------
+    pathlib.Path
+        The output folder (mixture.wav, truth.json, sources/).
+    """
+    folder = cached_folder(scene_path, seed, name)
+    if is_simulated(folder):
         return folder
+    root = folder.parent
     root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=root))
     try:

@@ -137,6 +137,7 @@ class Scene:
     sources: tuple[SourceSpec, ...]
     noise: NoiseSpec
     text: str = field(repr=False, default="")
+    labels: tuple[str, ...] = ()  # class labels (static, moving, ..., the array), for grouping results
 
     @property
     def samples(self) -> int:
@@ -255,7 +256,7 @@ def load_scene(path: str | Path) -> Scene:
         d = exc.diagnostics[0]
         raise SceneError(f"{d.pos or file}: {d.message}") from None
     root = _Node(data, getattr(data, "pos", Pos(file, 1, 1)), "", file)
-    top = root.fields(("scene", "name", "doc", "sample_rate", "duration", "seed", "room", "array",
+    top = root.fields(("scene", "name", "doc", "labels", "sample_rate", "duration", "seed", "room", "array",
                        "sources", "noise"), required=("duration", "room", "array", "sources"))
     if "scene" in top and top["scene"].integer() != SCENE_VERSION:
         raise top["scene"].error(f"this flowears reads scene format {SCENE_VERSION}")
@@ -276,7 +277,13 @@ def load_scene(path: str | Path) -> Scene:
     noise = _noise(top["noise"], array, room, duration) if "noise" in top else NoiseSpec(None, None, None, None)
     name = top["name"].string() if "name" in top else path.stem
     doc = top["doc"].string() if "doc" in top else ""
-    return Scene(path, name, doc, fs, duration, seed, room, array, tuple(sources), noise, text)
+    labels: tuple[str, ...] = ()
+    if "labels" in top:
+        labels = tuple(n.string() for n in top["labels"].items())
+        for n, label in zip(top["labels"].items(), labels):
+            if not _NAME.match(label):
+                raise n.error(f"{label!r} must be a plain label (letters, digits, _ . -)")
+    return Scene(path, name, doc, fs, duration, seed, room, array, tuple(sources), noise, text, labels)
 
 
 def _room(node: _Node) -> RoomSpec:
@@ -378,14 +385,18 @@ def _trajectory(f: dict[str, _Node], owner: _Node, array: ArraySpec, room: RoomS
     # check every waypoint, and the path in between, stays in the room
     ts = np.unique(np.concatenate([[w.t for w in wps], np.linspace(0.0, max(duration, wps[-1].t), 201)]))
     pts = traj.room_positions(ts, array.pose)
-    for p, t in zip(pts, ts):
-        if not _inside(p, room):
-            node = nodes[int(np.clip(np.searchsorted([w.t for w in wps], t), 0, len(nodes) - 1))]
+    # all points at once (one rotation, not one per point); the first bad one is reported, as before
+    outside = np.any(pts < 0.01, axis=1) | np.any(pts > np.asarray(room.dimensions) - 0.01, axis=1)
+    near = np.min(np.linalg.norm(pts[:, None, :] - array.mic_room_positions()[None], axis=2), axis=1) < 0.05
+    bad = np.flatnonzero(outside | near)
+    if bad.size:
+        k = int(bad[0])
+        p, t = pts[k], ts[k]
+        node = nodes[int(np.clip(np.searchsorted([w.t for w in wps], t), 0, len(nodes) - 1))]
+        if outside[k]:
             raise node.error(f"the position at t={t:.2f} s is {_fmt(p)} m, outside the room "
                              f"{_fmt(room.dimensions)} m")
-        if np.min(np.linalg.norm(array.mic_room_positions() - p, axis=1)) < 0.05:
-            node = nodes[int(np.clip(np.searchsorted([w.t for w in wps], t), 0, len(nodes) - 1))]
-            raise node.error(f"the position at t={t:.2f} s is within 5 cm of a microphone")
+        raise node.error(f"the position at t={t:.2f} s is within 5 cm of a microphone")
     return traj
 
 
