@@ -1,6 +1,6 @@
 """Broadband MUSIC (SEVD, GEVD or GSVD) on the same grid, steering, search and ports as SrpPhat.
 
-Per frame and per bin of a subset of the band (``bins`` of them, spread over it):
+Per frame and per sub-band (``bins`` contiguous sub-bands of the band, each one matrix averaged over its bins):
 
 1. the weighted, whitened snapshot ``y = zeta X / |X|`` updates the spatial correlation
    ``R = a R' + (1 - a) y y^H`` (``a`` from the time constant ``smoothing``, as SrpPhat averages its
@@ -12,7 +12,8 @@ Per frame and per bin of a subset of the band (``bins`` of them, spread over it)
 3. the search maximizes the energy of the steering vectors in the subspace summed over the bins,
    ``sum_k a_k(u)^H F_k a_k(u)``: a steered response over pairs, searched exactly as SrpPhat searches its
    cross-spectra (:func:`srp_phat.correlations`, :func:`srp_phat.search`: coarse-to-fine branch and
-   bound over the icosphere, Newton refinement off the grid, plane or near-field steering);
+   bound over the icosphere, Newton refinement off the grid, plane or near-field steering); each bin
+   weighs the square root of its largest eigenvalue (the broadband weighting of Nakamura et al.);
 4. the source found is deflated out of the subspace (its steering vector's component) and the next
    strongest basis vector joins it, so every search looks at ``signals`` dimensions not yet explained; Q
    searches.
@@ -62,22 +63,30 @@ from .subspace import (
 )
 
 
-def spread_bins(tables: SrpTables, bins: int) -> SrpTables:
-    """``tables`` restricted to at most ``bins`` of its band's bins, spread evenly (first and last kept).
+def sub_bands(tables: SrpTables, count: int) -> tuple[SrpTables, np.ndarray]:
+    """Split the band of ``tables`` into at most ``count`` contiguous sub-bands of (almost) equal width.
 
-    The lag grid stays (it depends on the highest bin, which is kept); the transform is rebuilt for the
-    subset, still normalised by its own bin count.
+    Each sub-band gets one correlation matrix, the average of its bins' (frequency smoothing: as many
+    snapshots as bins in it, at the cost of one eigendecomposition), steered at its mean frequency.
+
+    Returns
+    -------
+    tables : SrpTables
+        ``omega`` the sub-bands' mean angular frequencies, ``bins`` the bin nearest each, ``transform`` rebuilt
+        for them (normalised by their count); the lag grid is the band's.
+    starts : numpy.ndarray
+        ``(Kb,)`` index of each sub-band's first bin in the band.
     """
     kb = tables.bins.size
-    if kb <= bins:
-        return tables
-    keep = np.unique(np.round(np.linspace(0, kb - 1, bins)).astype(int))
-    omega = tables.omega[keep]
+    groups = np.array_split(np.arange(kb), min(count, kb))
+    starts = np.array([g[0] for g in groups])
+    omega = np.array([tables.omega[g].mean() for g in groups])
     tau = tables.lag0 + tables.lag_step * np.arange(tables.lags)
     ph = np.outer(omega, tau)
     p = tables.pairs.shape[0]
-    transform = (np.concatenate([np.cos(ph), -np.sin(ph)]) / (keep.size * p)).astype(np.float32)
-    return dataclasses.replace(tables, bins=tables.bins[keep], omega=omega, transform=transform)
+    transform = (np.concatenate([np.cos(ph), -np.sin(ph)]) / (omega.size * p)).astype(np.float32)
+    centre = tables.bins[[g[g.size // 2] for g in groups]]
+    return dataclasses.replace(tables, bins=centre, omega=omega, transform=transform), starts
 
 
 def pair_parts(f: np.ndarray, tables: SrpTables) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +112,7 @@ class MusicState:
     Parameters
     ----------
     tables : SrpTables
-        From :func:`srp_phat.make_tables`, restricted by :func:`spread_bins`.
+        From :func:`srp_phat.make_tables`: the band, array, grid and steering.
     method : {"sevd", "gevd", "gsvd"}
     signals : int
         Dimension of the signal subspace, 1 to M - 1.
@@ -113,6 +122,8 @@ class MusicState:
         Forgetting factor of ``K`` per noise-only frame.
     noise_threshold : float
         Mean SNR weight below which a bin of a frame counts as noise only.
+    bins : int
+        Sub-bands of the band (:func:`sub_bands`), each one correlation matrix.
 
     Notes
     -----
@@ -123,7 +134,10 @@ class MusicState:
     """
 
     def __init__(self, tables: SrpTables, method: str = "sevd", signals: int = 2, alpha: float = 0.9,
-                 noise_alpha: float = 0.99, noise_threshold: float = 0.1) -> None:
+                 noise_alpha: float = 0.99, noise_threshold: float = 0.1, bins: int = 24) -> None:
+        self.band = tables.bins
+        tables, self.starts = sub_bands(tables, bins)
+        self.sizes = np.diff(np.append(self.starts, self.band.size)).astype(np.float32)[None, :, None, None]
         m, kb = tables.mics, tables.bins.size
         if method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -142,6 +156,10 @@ class MusicState:
         m = self.tables.mics
         self.transform = np.broadcast_to(np.eye(m, dtype=np.complex128), (self.tables.bins.size, m, m))
 
+    def _averages(self, y: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """The snapshots' outer products averaged over each sub-band's bins: real, imaginary ``(T, Kb, M, M)``."""
+        return tuple(np.add.reduceat(part, self.starts, axis=1) / self.sizes for part in outer_products(*y))
+
     def _transforms(self, k: np.ndarray) -> np.ndarray:
         """Each frame's noise transform ``(T, Kb, M, M)``: that of the last refresh frame at or before it."""
         t = k.shape[0]
@@ -151,20 +169,23 @@ class MusicState:
         self.transform = table[-1]
         return out
 
-    def subspaces(self, spectra: np.ndarray,
-                  weights: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def subspaces(self, spectra: np.ndarray, weights: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
         """Update the matrices with a batch ``(T, M, K)``; each frame's ``R``, basis and steering whitening
-        (``(T, Kb, M, M)`` each; the whitening ``None`` but for GEVD)."""
-        bins = self.tables.bins
-        y = weighted_phat(spectra, weights, bins)
-        r = self.correlation.process(*outer_products(*y))
+        (``(T, Kb, M, M)`` each; the whitening ``None`` but for GEVD) and each bin's largest eigenvalue
+        (singular value for GSVD; ``(T, Kb)``)."""
+        r = self.correlation.process(*self._averages(weighted_phat(spectra, weights, self.band)))
         noise = None
         if self.noise is not None:
-            w = None if weights is None else np.asarray(weights)[..., bins].astype(np.float32).transpose(1, 0, 2)
-            noise = self._transforms(self.noise.process(*weighted_phat(spectra, None, bins), w))
+            mean = None
+            if weights is not None:       # the mean weight of each sub-band over its bins and the microphones
+                w = np.asarray(weights)[..., self.band].astype(np.float32).mean(axis=1)     # (T, K band)
+                mean = np.add.reduceat(w, self.starts, axis=1) / self.sizes[0, :, 0, 0]
+            unit = self._averages(weighted_phat(spectra, None, self.band))
+            noise = self._transforms(self.noise.process(*unit, mean))
         self.frames += spectra.shape[0]
-        e = bases(r, noise, self.method)
-        return r, e, noise if self.method == "gevd" else None
+        e, strongest = bases(r, noise, self.method)
+        return r, e, noise if self.method == "gevd" else None, strongest
 
 
 def music(spectra: np.ndarray, weights: np.ndarray | None, state: MusicState, count: int = 4,
@@ -196,10 +217,12 @@ def music(spectra: np.ndarray, weights: np.ndarray | None, state: MusicState, co
     out = np.zeros((t, count, 5), dtype=np.float32)
     if t == 0:
         return out
-    r, e, w = state.subspaces(spectra, weights)
+    r, e, w, strongest = state.subspaces(spectra, weights)
     coherence = correlations(*pair_parts(r, tables), tables)               # R's steered response: the energy
     d, top = state.signals, tables.mics - 1
-    g_all = factor(e[..., :min(d + count - 1, top)], w)                      # (D', M, T, Kb) each
+    # each sub-band weighted by the square root of its largest eigenvalue (Nakamura et al.'s broadband MUSIC):
+    # the subspace alone ignores power, and this brings back how much of the sub-band the SNR weights kept
+    g_all = factor(e[..., :min(d + count - 1, top)], w, np.sqrt(strongest))  # (D', M, T, Kb) each
     gr, gi = g_all[0][:d], g_all[1][:d]
     for q in range(count):
         rq = correlations(*form_pairs(gr, gi, tables.pairs), tables)
@@ -236,8 +259,8 @@ class Music(Block):
                           doc="eq 6 probabilities of q = 1, 2, 3...; later ones 0.01")
     f_low = Param(float, default=100.0, ge=0, unit="Hz", doc="lowest frequency used")
     f_high = Param(float, default=4000.0, gt=0, unit="Hz", doc="highest frequency used (clipped to Nyquist)")
-    bins = Param(int, default=24, ge=1, doc="most frequency bins used, spread over the band (an "
-                                             "eigendecomposition per bin and frame)")
+    bins = Param(int, default=24, ge=1, doc="sub-bands of the band, each one correlation matrix averaged over "
+                                             "its bins (an eigendecomposition per sub-band and frame)")
     level = Param(int, default=4, ge=0, le=6, doc="icosphere subdivisions of the grid (4: 2562 points)")
     coarse_level = Param(int, default=2, ge=0, le=6,
                          doc="subdivisions of the coarse grid of the first search stage (2: 162 points)")
@@ -284,9 +307,10 @@ class Music(Block):
             tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.f_low, self.f_high,
                                  self.level, self.coarse_level, self.oversample, self.speed_of_sound,
                                  source_distance=self.source_distance)
-            self._state = MusicState(spread_bins(tables, self.bins), self.method,
-                                     min(self.signals, arr.count - 1), float(np.exp(-1.0 / (self.smoothing * rate))),
-                                     float(np.exp(-1.0 / (self.noise_window * rate))), self.noise_threshold)
+            self._state = MusicState(tables, self.method, min(self.signals, arr.count - 1),
+                                     float(np.exp(-1.0 / (self.smoothing * rate))),
+                                     float(np.exp(-1.0 / (self.noise_window * rate))), self.noise_threshold,
+                                     self.bins)
         except ValueError as exc:
             raise BlockError(f"{self.type_name}: {exc}") from None
         self._later = tuple(self.probabilities)
@@ -301,4 +325,4 @@ class Music(Block):
         return {"potentials": fold_to_side(out, self._normal)}
 
 
-__all__ = ["Music", "MusicState", "music", "spread_bins", "pair_parts", "steering"]
+__all__ = ["Music", "MusicState", "music", "sub_bands", "pair_parts", "steering"]

@@ -138,19 +138,19 @@ class NoiseCorrelation:
     def reset(self) -> None:
         self.average.reset()
 
-    def process(self, nr: np.ndarray, ni: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
+    def process(self, re: np.ndarray, im: np.ndarray, weight: np.ndarray | None) -> np.ndarray:
         """``(T, Kb, M, M)`` complex128 normalised noise correlations after each frame.
 
-        ``nr``, ``ni``: the unit-modulus snapshots ``(M, T, Kb)``; ``weights``: ``(M, T, Kb)`` or ``None`` (no
-        evidence of noise: ``K`` stays the identity).
+        ``re``, ``im``: the outer products ``n n^H`` of the unit-modulus snapshots ``(T, Kb, M, M)``; ``weight``:
+        the mean SNR weight of each frame and bin ``(T, Kb)``, or ``None`` (no evidence of noise: ``K`` stays
+        the identity).
         """
-        m, t, kb = nr.shape
-        if weights is None:
+        t, kb, m = re.shape[:3]
+        if weight is None:
             rate = np.zeros((t, kb), dtype=np.float32)
         else:
-            quiet = weights.mean(axis=0, dtype=np.float32) < np.float32(self.threshold)
-            rate = np.where(quiet, self.rate, np.float32(0))
-        k = self.average.process(*outer_products(nr, ni), rate)
+            rate = np.where(weight < np.float32(self.threshold), self.rate, np.float32(0))
+        k = self.average.process(re, im, rate)
         diag = np.real(np.trace(k, axis1=2, axis2=3)) / m
         k = scale(k, 1.0 / np.maximum(diag, 1e-12)[..., None, None])
         k += LOADING * np.eye(m)
@@ -163,7 +163,7 @@ def noise_transform(k: np.ndarray, method: str) -> np.ndarray:
     return np.linalg.inv(np.linalg.cholesky(k)) if method == "gevd" else np.linalg.inv(k)
 
 
-def bases(r: np.ndarray, noise: np.ndarray | None, method: str) -> np.ndarray:
+def bases(r: np.ndarray, noise: np.ndarray | None, method: str) -> tuple[np.ndarray, np.ndarray]:
     """The orthonormal basis of each bin, strongest component first.
 
     Parameters
@@ -176,9 +176,11 @@ def bases(r: np.ndarray, noise: np.ndarray | None, method: str) -> np.ndarray:
 
     Returns
     -------
-    numpy.ndarray
+    e : numpy.ndarray
         ``(T, Kb, M, M)``: columns in decreasing order of eigenvalue (singular value).  For GEVD, the basis of
         the whitened problem: steering vectors are whitened by ``W = L^-1`` (:func:`factor`).
+    strongest : numpy.ndarray
+        ``(T, Kb)`` the largest eigenvalue (GSVD: singular value) of each bin.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -189,17 +191,20 @@ def bases(r: np.ndarray, noise: np.ndarray | None, method: str) -> np.ndarray:
     else:
         a = noise @ r                                                     # K^-1 R
         target = a @ _herm(a)
-    _, e = np.linalg.eigh(target)
-    return e[..., ::-1]
+    lam, e = np.linalg.eigh(target)
+    top = np.maximum(lam[..., -1], 0.0)
+    return e[..., ::-1], np.sqrt(top) if method == "gsvd" else top
 
 
-def factor(e: np.ndarray, w: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+def factor(e: np.ndarray, w: np.ndarray | None, weight: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``G = W^H E`` as real and imaginary parts ``(D, M, T, Kb)`` float32, from ``e`` ``(T, Kb, M, D)``.
 
     ``|E^H W a|^2 = |G^H a|^2``: the (whitened) steering vector's energy in the subspace of ``E``.  Laid out
     vector-major and frame-minor, as the pair cross-spectra of :func:`srp_phat.cross_spectra`.
     """
     g = e if w is None else _herm(w) @ e
+    if weight is not None:
+        g = scale(g, np.sqrt(weight)[..., None, None])
     g = g.transpose(3, 2, 0, 1)
     return np.ascontiguousarray(g.real, dtype=np.float32), np.ascontiguousarray(g.imag, dtype=np.float32)
 

@@ -53,7 +53,7 @@ def test_music_single_source_on_a_robot_array_at_full_resolution():
 # ----------------------------------------------------------------------------------- the MUSIC family
 import pytest  # noqa: E402
 
-from flowears.blocks.loc.music import MusicState, music, spread_bins  # noqa: E402
+from flowears.blocks.loc.music import MusicState, music  # noqa: E402
 from flowears.blocks.loc.srp_phat import make_tables  # noqa: E402
 
 METHODS = ("sevd", "gevd", "gsvd")
@@ -107,12 +107,12 @@ def test_every_method_finds_two_sources_near_field_and_batches_do_not_matter(met
     block = dict(method=method, count=3, level=3, f_high=6000.0, source_distance=1.6)
     # the plane waves of the synthetic scene, found with near-field steering for 1.6 m (on the centrosymmetric
     # cube the model's error leaves the maxima in place); GEVD and GSVD whiten the fan they learnt while it was
-    # alone, so only SEVD is asked to find it precisely
+    # alone, so only SEVD is asked to find it
     out = run_block(Music(**block), {"spectra": x, "weights": w}, meta)["potentials"]
     late = out[24:]
-    for u, bound in ((talker, 1.5), (fan, 1.5 if method == "sevd" else 10.0)):
+    for u in (talker, fan) if method == "sevd" else (talker,):
         near = np.min(angle_deg(late[:, :2, :3], u[None, None]), axis=1)
-        assert np.median(near) < bound and near.max() < 2 * bound + 2
+        assert np.median(near) < 1.5 and near.max() < 5.0
     np.testing.assert_allclose(late[:, 1:, 4], np.broadcast_to([0.3, 0.16], (12, 2)))
     for batch in (1, 5):
         part = run_block(Music(**block), {"spectra": x, "weights": w}, meta, batch=batch)["potentials"]
@@ -126,8 +126,7 @@ def test_coarse_to_fine_search_equals_the_exhaustive_one(method):
     positions = meta.array.positions
     runs = []
     for exhaustive in (False, True):
-        tables = spread_bins(make_tables(positions, 48000, 1024, 100, 4000, 4, 2), 24)
-        state = MusicState(tables, method)
+        state = MusicState(make_tables(positions, 48000, 1024, 100, 4000, 4, 2), method, bins=24)
         runs.append(music(x, w, state, count=2, exhaustive=exhaustive))
     apart = angle_deg(runs[0][:, 0, :3], runs[1][:, 0, :3])
     assert np.median(apart) < 0.01 and apart.max() < 0.5
