@@ -140,7 +140,8 @@ def _complete(job: Job, row: dict[str, str] | None) -> bool:
 
 
 def _lost_row(job: Job, why: str, status: str = "failed") -> dict[str, Any]:
-    return {"run": job.name, "input": job.input, "point": dict(job.point), "status": status, "error": why,
+    return {"run": job.name, "input": job.input, "labels": " ".join(job.labels), "point": dict(job.point),
+            "status": status, "error": why,
             "run_dir": job.run_dir, "command": job.command(), "metrics": {}}
 
 
@@ -158,8 +159,13 @@ def _client(s: BatchSettings) -> tuple[Any, Any]:
             return Client(s.scheduler, timeout="20s"), None
         except OSError as exc:
             raise BatchError(f"--scheduler {s.scheduler}: cannot reach it ({exc})") from None
+    # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers: numpy's large temporaries then go back to
+    # the system and come back at every block call (runs measured 50 % slower); keep its one-thread settings.
+    env = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+           if k != "MALLOC_TRIM_THRESHOLD_"}
     try:
-        with dask.config.set({"distributed.scheduler.allowed-failures": s.retries}):
+        with dask.config.set({"distributed.scheduler.allowed-failures": s.retries,
+                              "distributed.nanny.pre-spawn-environ": env}):
             cluster = LocalCluster(n_workers=s.workers or os.cpu_count() or 1, threads_per_worker=1,
                                    processes=True, dashboard_address=None, silence_logs=logging.ERROR)
     except Exception as exc:  # a worker process that cannot start says why in its own log

@@ -36,6 +36,8 @@ class BatchInput:
         The scene's microphone array file (absolute), for graphs that declare ``array``.
     scene_seed : int or None
         The seed the scene was simulated with.
+    labels : tuple of str
+        The scene's class labels (truth.json ``labels``), to group results by.
     """
 
     name: str
@@ -44,13 +46,16 @@ class BatchInput:
     truth: Path | None = None
     array: str | None = None
     scene_seed: int | None = None
+    labels: tuple[str, ...] = ()
 
 
-def read_suite_index(path: Path) -> list[Path]:
-    """The scene folders a suite index lists, resolved against the index's folder.
+def read_suite_index(path: Path) -> list[tuple[Path, tuple[str, ...]]]:
+    """The scene folders a suite index lists (resolved against the index's folder), with their class labels.
 
     The index is JSON or YAML: a list, or a mapping with a ``scenes`` list; each entry is a folder
-    path or a mapping naming it under ``dir``, ``path`` or ``folder`` (``flowears simulate --suite``).
+    path or a mapping naming it under ``dir``, ``path`` or ``folder`` (``flowears simulate --suite`` writes
+    ``DIR/suite.json``: a mapping whose scenes have ``folder`` and ``status``).  A scene whose ``status``
+    is not ``ok`` (not simulated) is an error.  Labels come from an entry's ``classes`` or ``labels``.
     """
     try:
         data = (json.loads if path.suffix == ".json" else yaml.safe_load)(path.read_text())
@@ -65,11 +70,16 @@ def read_suite_index(path: Path) -> list[Path]:
             (entry[k] for k in ("dir", "path", "folder") if isinstance(entry, dict) and k in entry), None)
         if not isinstance(rel, str):
             raise InputError(f"{path}: scene {i + 1} names no folder (give its path, or dir: PATH)")
-        folders.append((path.parent / rel).resolve())
+        status = entry.get("status", "ok") if isinstance(entry, dict) else "ok"
+        if status != "ok":  # not simulated: a batch never drops a scene of its suite unsaid
+            why = entry.get("error") or "simulate the suite first"
+            raise InputError(f"{path}: scene {entry.get('id', i + 1)} is not simulated (status {status}: {why})")
+        labels = (entry.get("classes") or entry.get("labels") or []) if isinstance(entry, dict) else []
+        folders.append(((path.parent / rel).resolve(), tuple(str(label) for label in labels)))
     return folders
 
 
-def _scene(folder: Path, given: str) -> BatchInput:
+def _scene(folder: Path, given: str, labels: tuple[str, ...] = ()) -> BatchInput:
     truth_path = folder / "truth.json"
     try:
         truth = json.loads(truth_path.read_text())
@@ -79,8 +89,10 @@ def _scene(folder: Path, given: str) -> BatchInput:
     array_file = (truth.get("array") or {}).get("file")
     found = find_data_file(array_file, folder) if array_file else None
     seed = truth.get("seed")
+    labels = labels or tuple(truth.get("labels") if isinstance(truth.get("labels"), list) else ())
     return BatchInput(folder.name, given, audio.resolve(), truth_path.resolve(),
-                      str(found.resolve()) if found else None, seed if isinstance(seed, int) else None)
+                      str(found.resolve()) if found else None, seed if isinstance(seed, int) else None,
+                      tuple(str(label) for label in labels))
 
 
 def collect_inputs(items: list[str]) -> list[BatchInput]:
@@ -102,7 +114,7 @@ def collect_inputs(items: list[str]) -> list[BatchInput]:
         elif p.name == "truth.json":
             found.append(_scene(p.resolve().parent, item))
         elif p.is_file() and p.suffix.lower() in INDEX_SUFFIXES:
-            found.extend(_scene(folder, str(folder)) for folder in read_suite_index(p))
+            found.extend(_scene(folder, str(folder), labels) for folder, labels in read_suite_index(p))
         elif p.is_file():
             found.append(BatchInput(p.stem, item, p.resolve()))
         else:

@@ -77,6 +77,8 @@ class Job:
         Frames per block call.
     scene_seed : int or None
         The seed of the simulated scene.
+    labels : tuple of str
+        The scene's class labels.
     """
 
     name: str
@@ -91,6 +93,7 @@ class Job:
     seconds: float | None = None
     batch: int = 64
     scene_seed: int | None = None
+    labels: tuple[str, ...] = ()
 
     def command(self) -> str:
         """The ``flowears run`` command line that redoes this run in its folder (and scores it)."""
@@ -146,5 +149,6 @@ def plan_jobs(graph: Path, inputs: list[BatchInput], sweep: dict[str, list[Any]]
             run_sets = {**sets, **{k: v for k, v in point.items() if "." in k}}
             name = inp.name + (f"--{point_label(point)}" if point else "")
             jobs.append(Job(name, str(graph), run_args, run_sets, str(out / "runs" / name), inp.given, point,
-                            str(inp.truth) if inp.truth else None, scene_seed=inp.scene_seed, **options))
+                            str(inp.truth) if inp.truth else None, scene_seed=inp.scene_seed, labels=inp.labels,
+                            **options))
     return jobs

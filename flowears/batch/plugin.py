@@ -19,3 +19,7 @@ class WarmUp(WorkerPlugin):
         from flowears.registry import library_blocks
 
         library_blocks()
+        try:
+            import pystoi  # noqa: F401  (scoring imports it on first use)
+        except ImportError:
+            pass

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 #: Columns before the sweep's and after them; the eval summary's keys follow (docs/batch.md).
-HEAD = ["run", "input"]
+HEAD = ["run", "input", "labels"]
 TAIL = ["status", "error", "wall_s", "cpu_s", "audio_s", "eval_s", "worker", "seeds", "run_dir", "command"]
 
 #: Plotted against the swept parameter when the runs are scored (the first few present).
@@ -125,8 +125,10 @@ def summary_markdown(rows: list[dict[str, str]], sweep_keys: list[str], title: s
              f"largest error or smallest score (— when a run has no value, e.g. a source never detected).", ""]
     for label, group in group_by_point(rows, sweep_keys).items():
         done = [r for r in group if r.get("status") == "complete"]
-        lines += [f"## {label}", "", f"{len(done)} of {len(group)} runs complete.", "",
-                  "| metric | mean | worst | runs |", "| --- | ---: | ---: | ---: |"]
+        lines += [f"## {label}", "", f"{len(done)} of {len(group)} runs complete.", ""]
+        if not done:
+            continue
+        lines += ["| metric | mean | worst | runs |", "| --- | ---: | ---: | ---: |"]
         for key in ["wall_s", "cpu_s", *metric_keys]:
             mean, worst, n = _stats(done, key)
             if n or worst is not None:

@@ -59,7 +59,8 @@ def run_one(job: Job) -> dict[str, Any]:
     from flowears.diagnostics import GraphError
     from flowears.outputs import OutputError
 
-    row: dict[str, Any] = {"run": job.name, "input": job.input, "point": dict(job.point), "status": "failed",
+    row: dict[str, Any] = {"run": job.name, "input": job.input, "labels": " ".join(job.labels),
+                           "point": dict(job.point), "status": "failed",
                            "error": "", "worker": _worker_name(), "run_dir": job.run_dir,
                            "command": job.command(), "metrics": {}}
     seeds: dict[str, Any] = {}

@@ -257,7 +257,7 @@ def test_sweep_grid_and_suite_index_formats(tmp_path):
         (tmp_path / f"s{i}").mkdir()
         (tmp_path / f"s{i}" / "truth.json").write_text(json.dumps({"seed": i, "mixture": "mix.wav"}))
     (tmp_path / "index.yaml").write_text("- s0\n- {path: s1}\n")
-    assert read_suite_index(tmp_path / "index.yaml") == [tmp_path / "s0", tmp_path / "s1"]
+    assert read_suite_index(tmp_path / "index.yaml") == [(tmp_path / "s0", ()), (tmp_path / "s1", ())]
     found = collect_inputs([str(tmp_path / "index.yaml"), str(tmp_path / "s0" / "truth.json")])
     assert [(i.name, i.audio.name, i.scene_seed) for i in found] == [("s0", "mix.wav", 0), ("s1", "mix.wav", 1),
                                                                      ("s0-2", "mix.wav", 0)]
@@ -266,6 +266,41 @@ def test_sweep_grid_and_suite_index_formats(tmp_path):
         collect_inputs([str(tmp_path / "broken.json")])
     with pytest.raises(InputError, match="holds no truth.json"):
         collect_inputs([str(tmp_path)])
+    # the index `flowears simulate --suite` writes: folders, labels in truth.json, a scene that failed
+    (tmp_path / "s1" / "truth.json").write_text(json.dumps({"seed": 7, "labels": ["moving", "uma8"]}))
+    suite = {"suite": 1, "name": "smoke", "seed": 7, "scenes": [
+        {"id": "smoke-000", "folder": "s0", "status": "ok", "classes": ["static", "cube8"]},
+        {"id": "smoke-001", "folder": "s1", "status": "ok", "truth": "s1/truth.json"}]}
+    (tmp_path / "suite.json").write_text(json.dumps(suite))
+    assert [(i.name, i.audio.name, i.labels, i.scene_seed) for i in collect_inputs([str(tmp_path / "suite.json")])] == [
+        ("s0", "mix.wav", ("static", "cube8"), 0), ("s1", "mixture.wav", ("moving", "uma8"), 7)]
+    suite["scenes"].append({"id": "smoke-002", "folder": "s2", "status": "error", "error": "espeak-ng failed"})
+    (tmp_path / "suite.json").write_text(json.dumps(suite))
+    with pytest.raises(InputError, match="scene smoke-002 is not simulated .status error: espeak-ng failed"):
+        collect_inputs([str(tmp_path / "suite.json")])
+
+
+def test_progress_bar_over_runs_only_on_a_terminal():
+    import io
+
+    from flowears.batch.engine import RunBar
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    term = Terminal()
+    bar = RunBar(term, 3, enabled=term.isatty())
+    for status in ("complete", "failed", "complete"):
+        bar.update(status)
+    bar.close()
+    assert term.getvalue().count("\r[") == 3 and "3/3 runs  1 failed" in term.getvalue()
+    assert term.getvalue().endswith("\n")
+    pipe = io.StringIO()
+    bar = RunBar(pipe, 3, enabled=pipe.isatty())
+    bar.update("complete")
+    bar.close()
+    assert pipe.getvalue() == ""
 
 
 def test_outputs_outside_the_run_folder_fail_the_run_not_the_batch(tmp_path, cluster):
