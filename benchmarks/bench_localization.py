@@ -195,7 +195,7 @@ def main() -> None:
                 runs[key] = got
     pot, c_srp, w_srp = runs["now"]
     nb = min(args.baseline_frames, frames)
-    base = start(SrpPhat(method="exhaustive"), meta, sizes)
+    base = start(SrpPhat(search="exhaustive"), meta, sizes)
     pot_b, c_base, w_base = timed(lambda a, b: base.process(x[a:b], weights[a:b])["potentials"], nb)
     # the MUSIC family side by side with SrpPhat, all with the standard graph's localizer parameters, on the
     # same frames, alternating (best of --repeats each)

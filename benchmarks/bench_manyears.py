@@ -73,7 +73,7 @@ def main() -> None:
                    ("flowears, particle filter of 500 particles, one process", pf_graph, {}, 1)]
         if not ns.no_baseline:
             configs.append(("baseline: particle filter, exhaustive search and enumeration, one process", pf_graph,
-                            {"loc.method": "exhaustive", "track.assignment": "exhaustive"}, 1))
+                            {"loc.search": "exhaustive", "track.assignment": "exhaustive"}, 1))
         for name, g, sets, processes in configs:
             result, cpu = measure(g, mixture, sets, work / "run", ns.repeats, processes)
             audio = result.audio_seconds

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from flowears.arrays import MicArray
+from flowears.block import ParamProblems
 from flowears.groups import Group
 from flowears.params import Param
 
@@ -24,15 +26,24 @@ class NearField(Group):
                             doc="distance of the modelled point sources from the microphones' centroid; "
                                 "null: plane waves (far field)")
 
-    def check_array(self, positions: np.ndarray) -> str | None:
-        """Why this model cannot steer the array ``(M, 3)`` (a source inside the array), or None."""
+    def check_array(self, arr: MicArray) -> str | None:
+        """Why this model cannot steer ``arr`` (its sources would be inside the array), or None."""
         if self.source_distance is None:
             return None
-        reach = float(np.linalg.norm(positions - positions.mean(axis=0), axis=1).max())
+        reach = float(np.linalg.norm(arr.positions - centroid(arr.positions), axis=1).max())
         if self.source_distance <= reach:
-            return (f"must be beyond the array's farthest microphone from its centroid ({reach:.3f} m); "
-                    f"got {self.source_distance:g} m: a modelled source inside the array is not a direction")
+            return (f"{self.source_distance:g} m puts the sources inside the array {arr.name} (its microphones "
+                    f"reach {reach:.2f} m from their centroid); give the talkers' distance, or null for plane "
+                    f"waves")
         return None
+
+
+def near_field_problems(near_field: NearField, arr: MicArray) -> None:
+    """Raise :class:`~flowears.block.ParamProblems` at ``source_distance`` when ``near_field`` puts the
+    sources inside ``arr`` (``derive`` of every localizer and separator: ``flowears check`` reports it)."""
+    why = near_field.check_array(arr)
+    if why is not None:
+        raise ParamProblems([("source_distance", why)])
 
 
 def centroid(positions: np.ndarray) -> np.ndarray:

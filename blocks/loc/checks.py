@@ -22,13 +22,6 @@ from flowears.block import Block, BlockError, ParamProblems, StreamMeta
 COLLINEAR_TOLERANCE = 1e-3  # m: microphones this close to a line count as on it (as planar.PLANAR_TOLERANCE)
 
 
-def band_problems(block: Block) -> list[tuple[str, str]]:
-    """``check_params`` part of a localizer with ``f_low`` and ``f_high``: the band must not be empty."""
-    if block.f_low >= block.f_high:
-        return [("f_low", f"must be below f_high ({block.f_high:g} Hz); got {block.f_low:g} Hz")]
-    return []
-
-
 def check_band(block: Block, meta: StreamMeta) -> None:
     """Raise :class:`ParamProblems` if the band holds no frequency bin of the stream.
 

@@ -30,18 +30,19 @@ import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
 from flowears.block import Block, BlockError, RunContext, StreamMeta
+from flowears.blocks.geometry import NearField, near_field_problems
+from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import In, Out, Potentials, Spectra, Weights
 
-from .checks import band_problems, check_band, check_geometry, own_array_size
+from .checks import check_band, check_geometry, own_array_size
+from .groups import Band, Detection, SearchGrid
 from .planar import fold_to_side, planar_normal
 from .srp_phat import (
-    DEFAULT_PROBABILITIES,
     SrpTables,
     _lag_positions,
     _sample_cubic,
     array_for_run,
-    check_distance,
     check_stream,
     correlations,
     make_tables,
@@ -188,9 +189,8 @@ class MusicState:
         return r, e, noise if self.method == "gevd" else None, strongest
 
 
-def music(spectra: np.ndarray, weights: np.ndarray | None, state: MusicState, count: int = 4,
-          e_t: float = 0.0015, candidates: int = 2, max_cells: int = 4, exhaustive: bool = False,
-          refine: bool = True, later: tuple[float, ...] = DEFAULT_PROBABILITIES) -> np.ndarray:
+def music(spectra: np.ndarray, weights: np.ndarray | None, state: MusicState,
+          detection: Detection = Detection(), grid: SearchGrid = SearchGrid()) -> np.ndarray:
     """Q potential sources per frame by broadband MUSIC.
 
     Parameters
@@ -201,14 +201,16 @@ def music(spectra: np.ndarray, weights: np.ndarray | None, state: MusicState, co
         ``(T, M, K)`` SNR weights zeta in [0, 1], or ``None`` (all 1; GEVD and GSVD then keep ``K = I``).
     state : MusicState
         Its matrices carry over from call to call.
-    count, e_t, candidates, max_cells, exhaustive, refine, later
-        As :func:`srp_phat.srp_phat`.
+    detection, grid
+        As :func:`srp_phat.srp_phat`: how many sources, eq 6, and how each search goes.
 
     Returns
     -------
     numpy.ndarray
         ``(T, Q, 5)`` float32: x, y, z, energy, probability.
     """
+    count, e_t, later = detection.count, detection.e_t, tuple(detection.probabilities)
+    candidates, max_cells, exhaustive, refine = grid.candidates, grid.max_cells, grid.exhaustive, grid.refine
     tables = state.tables
     spectra = np.asarray(spectra)
     if spectra.ndim != 3 or spectra.shape[1] != tables.mics:
@@ -253,27 +255,13 @@ class Music(Block):
     method = Param(str, default="sevd", choices=METHODS,
                    doc="subspace: eigenvectors of R (sevd), of R whitened by the noise correlation K (gevd), "
                        "or left singular vectors of K^-1 R (gsvd; HARK)")
-    count = Param(int, default=4, ge=1, le=16, bind="Q", doc="potential sources searched per frame (Q)")
-    e_t = Param(float, default=0.0015, gt=0, doc="energy threshold of eq 6, the scale of loc.SrpPhat")
-    probabilities = Param(list[float], default=[0.3, 0.16, 0.03], ge=0, le=1,
-                          doc="eq 6 probabilities of q = 1, 2, 3...; later ones 0.01")
-    f_low = Param(float, default=100.0, ge=0, unit="Hz", doc="lowest frequency used")
-    f_high = Param(float, default=4000.0, gt=0, unit="Hz", doc="highest frequency used (clipped to Nyquist)")
+    detection = Uses(Detection)
+    band = Uses(Band)
+    grid = Uses(SearchGrid)
+    near_field = Uses(NearField)
+    speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
     bins = Param(int, default=24, ge=1, doc="sub-bands of the band, each one correlation matrix averaged over "
                                              "its bins (an eigendecomposition per sub-band and frame)")
-    level = Param(int, default=4, ge=0, le=6, doc="icosphere subdivisions of the grid (4: 2562 points)")
-    coarse_level = Param(int, default=2, ge=0, le=6,
-                         doc="subdivisions of the coarse grid of the first search stage (2: 162 points)")
-    speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
-    oversample = Param(float, default=6.0, ge=2, doc="correlation lags per period of f_high (at least)")
-    candidates = Param(int, default=2, ge=1, doc="coarse cells examined at a time (best upper bounds first)")
-    max_cells = Param(int, default=4, ge=1, doc="most coarse cells examined per search")
-    refine = Param(bool, default=True, doc="refine each source off the grid")
-    search = Param(str, default="hierarchical", choices=("hierarchical", "exhaustive"),
-                   doc="coarse-to-fine search, or every grid point (slow; a reference); SrpPhat's 'method'")
-    source_distance = Param(float, default=None, nullable=True, gt=0, unit="m",
-                            doc="steer to spherical waves from this distance from the microphones' centroid "
-                                "(near-field model); null: plane waves")
     signals = Param(int, default=2, ge=1, doc="dimension of the signal subspace (sources expected at once; "
                                                "at most M - 1)")
     smoothing = Param(float, default=0.03, gt=0, unit="s",
@@ -284,15 +272,12 @@ class Music(Block):
                             doc="gevd, gsvd: a bin of a frame is noise only where its mean SNR weight is below "
                                 "this (noise.SnrWeight gives stationary noise about 0.04)")
 
-    def check_params(self) -> list[tuple[str, str]]:
-        return band_problems(self)
-
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
         arr = stream_array(self, meta)
         check_geometry(self, arr, meta)
         check_band(self, meta)
-        check_distance(self, arr)
+        near_field_problems(self.near_field, arr)
         return meta
 
     def sizes(self, meta: StreamMeta) -> dict[str, int]:
@@ -304,24 +289,21 @@ class Music(Block):
         arr = array_for_run(self, ctx)
         rate = meta.frame_rate or (meta.sample_rate / (meta.frame_length // 2))
         try:
-            tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.f_low, self.f_high,
-                                 self.level, self.coarse_level, self.oversample, self.speed_of_sound,
-                                 source_distance=self.source_distance)
+            tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.band, self.grid,
+                                 self.near_field, self.speed_of_sound)
             self._state = MusicState(tables, self.method, min(self.signals, arr.count - 1),
                                      float(np.exp(-1.0 / (self.smoothing * rate))),
                                      float(np.exp(-1.0 / (self.noise_window * rate))), self.noise_threshold,
                                      self.bins)
         except ValueError as exc:
             raise BlockError(f"{self.type_name}: {exc}") from None
-        self._later = tuple(self.probabilities)
         self._normal = planar_normal(arr.positions)
 
     def reset(self) -> None:
         self._state.reset()
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        out = music(spectra, weights, self._state, self.count, self.e_t, self.candidates, self.max_cells,
-                    self.search == "exhaustive", self.refine, self._later)
+        out = music(spectra, weights, self._state, self.detection, self.grid)
         return {"potentials": fold_to_side(out, self._normal)}
 
 

@@ -44,15 +44,17 @@ import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
 from flowears.block import Block, BlockError, ParamProblems, RunContext, StreamMeta
+from flowears.blocks.geometry import NearField, near_field_problems
+from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import In, Out, Potentials, Spectra, Weights
 
-from .checks import band_problems, check_band, check_geometry, own_array_size
+from .checks import check_band, check_geometry, own_array_size
 from .grid import Hierarchy, dot3, hierarchy, icosphere, tangent_basis
+from .groups import DEFAULT_PROBABILITIES, Band, Detection, SearchGrid
 from .planar import fold_to_side, planar_normal
 
 EPS = 1e-20
-DEFAULT_PROBABILITIES = (0.3, 0.16, 0.03)  # eq 6, q = 1, 2, 3
 LATER_PROBABILITY = 0.01  # q >= 4 (the reference library's value)
 MIN_LAGS = 64  # lags across the delay range at least: interpolation error stays small on small arrays
 
@@ -188,10 +190,10 @@ def band_bins(sample_rate: float, frame_length: int, f_low: float, f_high: float
     return sel
 
 
-def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_low: float = 100.0,
-                f_high: float = 4000.0, level: int = 4, coarse_level: int = 2, oversample: float = 6.0,
+def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, band: Band = Band(),
+                grid: SearchGrid = SearchGrid(), near_field: NearField = NearField(),
                 speed_of_sound: float = SPEED_OF_SOUND, position_sigma: float = 0.0,
-                speed_sigma: float = 0.0, source_distance: float | None = None) -> SrpTables:
+                speed_sigma: float = 0.0) -> SrpTables:
     """Precompute everything a search needs.
 
     Parameters
@@ -202,14 +204,17 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
         Hz.
     frame_length : int
         FFT size N (K = N // 2 + 1 bins).
-    f_low, f_high : float
-        Band, Hz (``f_high`` is clipped to the Nyquist frequency).
-    level, coarse_level : int
-        Icosphere subdivisions of the fine and the coarse grid (``coarse_level >= level`` searches the
-        fine grid exhaustively).
-    oversample : float
-        Correlation lags per period of ``f_high`` (at least; small arrays get a finer step so that at
-        least ``MIN_LAGS`` lags span the possible delays).
+    band : Band
+        ``f_low``, ``f_high`` in Hz (``f_high`` is clipped to the Nyquist frequency).
+    grid : SearchGrid
+        Its ``level`` and ``coarse_level``: icosphere subdivisions of the fine and the coarse grid
+        (``coarse_level >= level`` searches the fine grid exhaustively); ``oversample``: correlation lags
+        per period of ``f_high`` (at least; small arrays get a finer step so that at least ``MIN_LAGS``
+        lags span the possible delays).
+    near_field : NearField
+        Its ``source_distance`` (metres from the microphones' centroid): the grid, the refinement and the
+        removal of found sources use the delays of a spherical wave from that distance (near-field
+        steering, the model of :mod:`flowears.blocks.geometry`); None: plane waves.
     speed_of_sound : float
         m/s.
     position_sigma, speed_sigma : float
@@ -217,10 +222,9 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, f_
         either is set, each pair's correlation is replaced by its running maximum over two standard
         deviations of the pair's delay on each side (ODAS's max filter): robust to a geometry known
         only that well, at the cost of sub-grid accuracy (the filter flattens each peak).  Default: off.
-    source_distance : float, optional
-        Metres from the microphones' centroid: the grid, the refinement and the removal of found sources use
-        the delays of a spherical wave from that distance (near-field steering); default: plane waves.
     """
+    f_low, f_high, oversample = band.f_low, band.f_high, grid.oversample
+    level, coarse_level, source_distance = grid.level, grid.coarse_level, near_field.source_distance
     pos = np.asarray(positions, dtype=np.float64)
     m = pos.shape[0]
     if m < 2:
@@ -1008,9 +1012,8 @@ def probabilities(energy: np.ndarray, e_t: float, later: tuple[float, ...] = DEF
     return out
 
 
-def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables, count: int = 4,
-             e_t: float = 0.0015, candidates: int = 2, max_cells: int = 4, exhaustive: bool = False,
-             refine: bool = True, later: tuple[float, ...] = DEFAULT_PROBABILITIES,
+def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
+             detection: Detection = Detection(), grid: SearchGrid = SearchGrid(),
              smoother: CrossSpectrumSmoother | None = None, removal: str = "clean",
              reestimate: int = 0, reestimate_sources: int = 2) -> np.ndarray:
     """Q potential sources per frame.
@@ -1023,10 +1026,12 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
         ``(T, M, K)`` SNR weights zeta in [0, 1], or ``None``.
     tables : SrpTables
         From :func:`make_tables`.
-    count : int
-        Q, sources searched one after another.
-    e_t : float
-        Energy threshold of eq 6, normalised scale.
+    detection : Detection
+        ``count`` (Q, sources searched one after another), ``e_t`` (energy threshold of eq 6, normalised
+        scale) and the ``probabilities`` of eq 6.
+    grid : SearchGrid
+        How each search goes: ``candidates``, ``max_cells``, ``search`` (exhaustive or not), ``refine``
+        (the grid itself is in ``tables``).
     smoother : CrossSpectrumSmoother, optional
         Averages the cross-spectra over frames (its state carries over from call to call).
     removal : {"clean", "projection"}
@@ -1049,6 +1054,8 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
         raise ValueError(f"removal must be 'clean' or 'projection', got {removal!r}")
     if removal == "projection" and smoother is not None and smoother.alpha:
         raise ValueError("projection removes sources from the spectra of one frame: it needs no smoothing")
+    count, e_t, later = detection.count, detection.e_t, tuple(detection.probabilities)
+    candidates, max_cells, exhaustive, refine = grid.candidates, grid.max_cells, grid.exhaustive, grid.refine
     t = spectra.shape[0]
     out = np.zeros((t, count, 5), dtype=np.float32)
     if t == 0:
@@ -1135,18 +1142,6 @@ def array_for_run(block: Block, ctx: RunContext) -> MicArray:
     return arr
 
 
-def check_distance(block: Block, arr: MicArray) -> None:
-    """:class:`ParamProblems` if a localizer's ``source_distance`` would put the sources inside the array."""
-    if block.source_distance is None:
-        return
-    reach = float(np.linalg.norm(arr.positions - arr.positions.mean(axis=0), axis=1).max())
-    if block.source_distance <= reach:
-        raise ParamProblems([("source_distance", f"{block.source_distance:g} m puts the sources inside the "
-                                                 f"array {arr.name} (its microphones reach {reach:.2f} m "
-                                                 "from their centroid); give the talkers' distance, or "
-                                                 "null for plane waves")])
-
-
 def check_stream(block: Block, meta: StreamMeta) -> None:
     """Raise a :class:`BlockError` unless the stream says its sample rate and frame length."""
     missing = [n for n in ("sample_rate", "frame_length") if getattr(meta, n) is None]
@@ -1169,28 +1164,16 @@ class SrpPhat(Block):
     weights = In(Weights("M", "K"), optional=True, doc="SNR weights zeta (noise.SnrWeight); none: plain PHAT")
     potentials = Out(Potentials("Q"), doc="x, y, z (unit vector), energy, probability")
     array = Param(MicArray, default=None, doc="microphone geometry; default: the array carried by the stream")
-    count = Param(int, default=4, ge=1, le=16, bind="Q", doc="potential sources searched per frame (Q)")
-    e_t = Param(float, default=0.0015, gt=0,
-                doc="energy threshold of eq 6 on the normalised scale (ManyEars' 600 is 0.068; see the docs)")
-    probabilities = Param(list[float], default=[0.3, 0.16, 0.03], ge=0, le=1,
-                          doc="eq 6 probabilities of q = 1, 2, 3...; later ones 0.01")
-    f_low = Param(float, default=100.0, ge=0, unit="Hz", doc="lowest frequency used")
-    f_high = Param(float, default=4000.0, gt=0, unit="Hz", doc="highest frequency used (clipped to Nyquist)")
-    level = Param(int, default=4, ge=0, le=6, doc="icosphere subdivisions of the grid (4: 2562 points)")
-    coarse_level = Param(int, default=2, ge=0, le=6,
-                         doc="subdivisions of the coarse grid of the first search stage (2: 162 points)")
+    detection = Uses(Detection)
+    band = Uses(Band)
+    grid = Uses(SearchGrid)
+    near_field = Uses(NearField)
     speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
     position_sigma = Param(float, default=0.0, ge=0, unit="m",
                            doc="uncertainty of the microphone positions: max-filter each pair's correlation "
                                "over it (robust to geometry errors; costs sub-grid accuracy); 0: off")
     speed_sigma = Param(float, default=0.0, ge=0, unit="m/s",
                         doc="uncertainty of the speed of sound, for the same max filter; 0: off")
-    oversample = Param(float, default=6.0, ge=2, doc="correlation lags per period of f_high (at least)")
-    candidates = Param(int, default=2, ge=1, doc="coarse cells examined at a time (best upper bounds first)")
-    max_cells = Param(int, default=4, ge=1, doc="most coarse cells examined per search")
-    refine = Param(bool, default=True, doc="refine each source off the grid")
-    method = Param(str, default="hierarchical", choices=("hierarchical", "exhaustive"),
-                   doc="coarse-to-fine search, or every grid point (slow; a reference)")
     smoothing = Param(float, default=0.03, ge=0, unit="s",
                       doc="time constant of the average of the cross-spectra over frames; 0: each frame alone")
     removal = Param(str, default="clean", choices=("clean", "projection"),
@@ -1201,23 +1184,19 @@ class SrpPhat(Block):
                        doc="passes re-estimating each of the first sources with the others removed (RELAX); "
                            "0: off. Removes the pull of a simultaneous talker (removal 'clean' only)")
     reestimate_sources = Param(int, default=2, ge=1, le=16, doc="how many of the first sources are re-estimated")
-    source_distance = Param(float, default=None, nullable=True, gt=0, unit="m",
-                            doc="steer to spherical waves from this distance from the microphones' centroid "
-                                "(near-field model: the search, refinement and removal); null: plane waves")
 
     def check_params(self) -> list[tuple[str, str]]:
-        problems = band_problems(self)
         if self.removal == "projection" and self.smoothing:
-            problems.append(("removal", f"'projection' works on single frames: set smoothing to 0 (it is "
-                                        f"{self.smoothing:g} s), or use removal 'clean'"))
-        return problems
+            return [("removal", f"'projection' works on single frames: set smoothing to 0 (it is "
+                                f"{self.smoothing:g} s), or use removal 'clean'")]
+        return []
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
         check_stream(self, meta)
         arr = stream_array(self, meta)
         check_geometry(self, arr, meta)
         check_band(self, meta)
-        self._check_distance(arr)
+        near_field_problems(self.near_field, arr)
         if self.smoothing and meta.frame_rate is None:
             raise ParamProblems([("smoothing", "is a time, but the stream has no hop and sample rate: set it "
                                                "to 0 or connect a source that gives them")])
@@ -1226,29 +1205,23 @@ class SrpPhat(Block):
     def sizes(self, meta: StreamMeta) -> dict[str, int]:
         return own_array_size(self)
 
-    def _check_distance(self, arr: MicArray) -> None:
-        check_distance(self, arr)
-
     def start(self, ctx: RunContext) -> None:
         # the parameters were checked against the stream in derive, which the checker ran
         self.ctx = ctx
         meta = ctx.meta
         arr = array_for_run(self, ctx)
         try:
-            self._tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.f_low,
-                                       self.f_high, self.level, self.coarse_level, self.oversample,
-                                       self.speed_of_sound, self.position_sigma, self.speed_sigma,
-                                       self.source_distance)
+            self._tables = make_tables(arr.positions, meta.sample_rate, meta.frame_length, self.band, self.grid,
+                                       self.near_field, self.speed_of_sound, self.position_sigma,
+                                       self.speed_sigma)
         except ValueError as exc:
             raise BlockError(f"{self.type_name}: {exc}") from None
-        self._later = tuple(self.probabilities)
         self._normal = planar_normal(arr.positions)  # planar arrays: report the listening side only
         alpha = float(np.exp(-1.0 / (meta.frame_rate * self.smoothing))) if self.smoothing else 0.0
         self._smoother = CrossSpectrumSmoother(self._tables.pairs.shape[0], self._tables.bins.size, alpha)
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        out = srp_phat(spectra, weights, self._tables, self.count, self.e_t, self.candidates, self.max_cells,
-                       self.method == "exhaustive", self.refine, self._later, self._smoother, self.removal,
+        out = srp_phat(spectra, weights, self._tables, self.detection, self.grid, self._smoother, self.removal,
                        self.reestimate, self.reestimate_sources)
         out = fold_to_side(out, self._normal)
         return {"potentials": out}
@@ -1256,5 +1229,4 @@ class SrpPhat(Block):
 
 __all__ = ["SrpPhat", "SrpTables", "make_tables", "band_bins", "weighted_phat", "cross_spectra", "correlations",
            "cross_correlations", "CrossSpectrumSmoother", "search", "remove_source", "mean_weights", "project_out",
-           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions",
-           "check_distance"]
+           "probabilities", "srp_phat", "pair_blocks", "pair_sum", "icosphere", "reestimate_directions"]

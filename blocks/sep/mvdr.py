@@ -44,12 +44,11 @@ import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
 from flowears.block import Block, BlockError, RunContext, StreamMeta
-from flowears.blocks.geometry import NearField
+from flowears.blocks.geometry import NearField, near_field_problems
 from flowears.blocks.sep.steering import (
     Steering,
     array_from,
     check_stream,
-    near_field_problems,
     slot_changes,
     slot_runs,
 )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
-from flowears.block import BlockError, ParamProblems, StreamMeta
+from flowears.block import BlockError, StreamMeta
 from flowears.blocks.geometry import NearField, path_lengths
 
 _BLOCK = 32  # bins per block of the two-level phase table
@@ -81,13 +81,6 @@ class Steering:
             return np.ascontiguousarray(full[:, :, : self.k])
         out[...] = full[:, :, : self.k].reshape(out.shape)
         return out
-
-
-def near_field_problems(near_field: NearField, arr: MicArray) -> None:
-    """Raise :class:`ParamProblems` at ``source_distance`` when the model puts the sources inside ``arr``."""
-    why = near_field.check_array(arr.positions)
-    if why is not None:
-        raise ParamProblems([("source_distance", why)])
 
 
 def array_from(block_array: MicArray | None, meta: StreamMeta, who: str) -> MicArray:

@@ -54,6 +54,7 @@ def test_music_single_source_on_a_robot_array_at_full_resolution():
 import pytest  # noqa: E402
 
 from flowears.blocks.loc.music import MusicState, music  # noqa: E402
+from flowears.blocks.loc.groups import Detection, SearchGrid  # noqa: E402
 from flowears.blocks.loc.srp_phat import make_tables  # noqa: E402
 
 METHODS = ("sevd", "gevd", "gsvd")
@@ -126,8 +127,9 @@ def test_coarse_to_fine_search_equals_the_exhaustive_one(method):
     positions = meta.array.positions
     runs = []
     for exhaustive in (False, True):
-        state = MusicState(make_tables(positions, 48000, 1024, 100, 4000, 4, 2), method, bins=24)
-        runs.append(music(x, w, state, count=2, exhaustive=exhaustive))
+        state = MusicState(make_tables(positions, 48000, 1024), method, bins=24)
+        grid = SearchGrid(search="exhaustive" if exhaustive else "hierarchical")
+        runs.append(music(x, w, state, Detection(count=2), grid))
     apart = angle_deg(runs[0][:, 0, :3], runs[1][:, 0, :3])
     assert np.median(apart) < 0.01 and apart.max() < 0.5
 

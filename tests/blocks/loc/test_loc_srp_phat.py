@@ -8,7 +8,9 @@ from flowears.arrays import MicArray
 from flowears.block import BlockError, StreamMeta
 from flowears.blocks.loc import SrpPhat
 from flowears.blocks.loc import grid as sp_grid
+from flowears.blocks.geometry import NearField
 from flowears.blocks.loc import srp_phat as sp
+from flowears.blocks.loc.groups import Band, Detection
 from flowears.testing import run_block
 
 ARRAYS = [("cube8", 48000, 1024), ("manyears_robot8", 48000, 1024), ("tetra4", 16000, 512)]
@@ -25,14 +27,14 @@ def test_one_plane_wave_is_found_off_the_grid(name, fs, n):
     tables = sp.make_tables(pos, fs, n)
     u = random_directions(16, rng)
     x = np.concatenate([plane_wave(pos, v, fs, n, 1, rng) for v in u]).astype(np.complex64)
-    out = sp.srp_phat(x, None, tables, count=1)
+    out = sp.srp_phat(x, None, tables, detection=Detection(count=1))
     err = angle_deg(out[:, 0, :3], u)
     # the grid is 4.3 deg apart: nearest-point answers would be off by up to ~2.5 deg, 1.2 deg on average
     assert err.max() < 0.3, err
     assert err.mean() < 0.1
     np.testing.assert_allclose(out[:, 0, 3], 1.0, atol=5e-3)     # a noise-free wave is fully coherent
     noisy = x + sensor_noise(x.shape, 20, rng).astype(np.complex64)
-    err = angle_deg(sp.srp_phat(noisy, None, tables, count=1)[:, 0, :3], u)
+    err = angle_deg(sp.srp_phat(noisy, None, tables, detection=Detection(count=1))[:, 0, :3], u)
     assert err.max() < 1.0, err
 
 
@@ -61,7 +63,7 @@ def test_two_sources_come_out_as_q0_and_q1():
     x = (x + sensor_noise(x.shape, 20, rng)).astype(np.complex64)
     smooth = sp.CrossSpectrumSmoother(28, tables.bins.size, 0.7)
     for removal, smoother in (("projection", None), ("clean", smooth)):
-        out = sp.srp_phat(x, None, tables, count=4, smoother=smoother, removal=removal)[8:]
+        out = sp.srp_phat(x, None, tables, detection=Detection(count=4), smoother=smoother, removal=removal)[8:]
         assert np.all(angle_deg(out[:, 0, :3], a) < 2.0)
         assert np.all(angle_deg(out[:, 1, :3], b) < 2.0)
         assert np.all(out[:, 0, 3] > out[:, 1, 3])
@@ -87,9 +89,9 @@ def test_clean_keeps_a_second_source_that_shares_pair_delays_with_the_first():
     tables = sp.make_tables(pos, 48000, 1024)
     a, b = np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0]), np.array([np.sqrt(0.5), -np.sqrt(0.5), 0.0])
     x = _alternating(pos, a, b, 30, rng)
-    single = sp.srp_phat(x, None, tables, count=2)[:, 0, 3]
-    clean = sp.srp_phat(x, None, tables, count=2, removal="clean")
-    proj = sp.srp_phat(x, None, tables, count=2, removal="projection")
+    single = sp.srp_phat(x, None, tables, detection=Detection(count=2))[:, 0, 3]
+    clean = sp.srp_phat(x, None, tables, detection=Detection(count=2), removal="clean")
+    proj = sp.srp_phat(x, None, tables, detection=Detection(count=2), removal="projection")
     second = [np.minimum(angle_deg(o[:, 1, :3], a), angle_deg(o[:, 1, :3], b)) for o in (clean, proj)]
     assert np.mean(second[0] < 3.0) > 0.9                     # CLEAN: the other talker, nearly always
     kept_clean = np.median(clean[:, 1, 3] / single)
@@ -115,7 +117,7 @@ def test_reestimation_removes_most_of_the_pull_of_a_simultaneous_talker():
     own = rng.random((40, 1, xa.shape[2])) < 0.5
     x = (np.where(own, xa, 0.3 * xa) + np.where(own, 0.3 * xb, xb) + sensor_noise(xa.shape, 20, rng)
          ).astype(np.complex64)
-    outs = [sp.srp_phat(x, None, tables, count=4, reestimate=passes) for passes in (0, 1)]
+    outs = [sp.srp_phat(x, None, tables, detection=Detection(count=4), reestimate=passes) for passes in (0, 1)]
     errors = [[np.median(np.minimum(angle_deg(o[:, 0, :3], v), angle_deg(o[:, 1, :3], v))) for v in (a, b)]
               for o in outs]
     np.testing.assert_array_equal(outs[1][:, :, 3:], outs[0][:, :, 3:])
@@ -148,7 +150,7 @@ def test_clean_removes_the_side_lobes_of_a_lone_source():
     u = random_directions(12, rng)
     x = np.concatenate([plane_wave(pos, v, 48000, 1024, 1, rng) for v in u])
     x = (x + sensor_noise(x.shape, 20, rng)).astype(np.complex64)
-    out = sp.srp_phat(x, None, tables, count=2, removal="clean")
+    out = sp.srp_phat(x, None, tables, detection=Detection(count=2), removal="clean")
     assert np.all(angle_deg(out[:, 0, :3], u) < 1.0)
     # this array's strongest side lobe is about 0.27 of the peak; after the removal little is left anywhere
     assert np.all(out[:, 1, 3] < 0.1 * out[:, 0, 3]), out[:, :2, 3]
@@ -162,15 +164,15 @@ def test_smoothing_lifts_a_talker_above_diffuse_noise_and_is_batch_invariant():
     # -10 dB per microphone and bin: single frames miss the talker one time in three
     x = 0.3 * plane_wave(pos, u, 48000, 1024, 80, rng) + sensor_noise((80, 8, 513), 0, rng)
     x = x.astype(np.complex64)
-    raw = sp.srp_phat(x, None, tables, count=1)
-    smooth = sp.srp_phat(x, None, tables, count=1,
+    raw = sp.srp_phat(x, None, tables, detection=Detection(count=1))
+    smooth = sp.srp_phat(x, None, tables, detection=Detection(count=1),
                          smoother=sp.CrossSpectrumSmoother(28, tables.bins.size, 0.8))
     hit_raw = np.mean(angle_deg(raw[10:, 0, :3], u) < 5)
     hit_smooth = np.mean(angle_deg(smooth[10:, 0, :3], u) < 5)
     assert hit_raw < 0.8 and hit_smooth > 0.98, (hit_raw, hit_smooth)          # 0.67 and 1.0
     # the state carries over from call to call: frame by frame gives the same bits
     sm = sp.CrossSpectrumSmoother(28, tables.bins.size, 0.8)
-    parts = np.concatenate([sp.srp_phat(x[i:i + 1], None, tables, count=1, smoother=sm)
+    parts = np.concatenate([sp.srp_phat(x[i:i + 1], None, tables, detection=Detection(count=1), smoother=sm)
                             for i in range(len(x))])
     np.testing.assert_array_equal(parts, smooth)
 
@@ -211,8 +213,8 @@ def test_energy_scale_does_not_depend_on_sample_rate_frame_length_or_band():
         x, u = _recording(pos, fs, 0.5, 0.0, rng)
         for n in (512, 1024):
             for band in ((100.0, 4000.0), (300.0, 3000.0)):
-                tables = sp.make_tables(pos, fs, n, *band)
-                out = sp.srp_phat(_stft(x, n, n // 2), None, tables, count=1)
+                tables = sp.make_tables(pos, fs, n, Band(f_low=band[0], f_high=band[1]))
+                out = sp.srp_phat(_stft(x, n, n // 2), None, tables, detection=Detection(count=1))
                 assert np.all(angle_deg(out[:, 0, :3], u) < 3.0)
                 energies[fs, n, band] = float(out[:, 0, 3].mean())
     values = np.array(list(energies.values()))
@@ -272,7 +274,7 @@ def test_geometry_uncertainty_max_filter():
     # a wave from a slightly wrong geometry is still found, within a few degrees
     u = np.array([0.3, 0.9, 0.3]) / np.linalg.norm([0.3, 0.9, 0.3])
     x = plane_wave(pos + rng.normal(0, 0.004, pos.shape), u, 48000, 1024, 4, rng).astype(np.complex64)
-    out = sp.srp_phat(x, None, tables, count=1)
+    out = sp.srp_phat(x, None, tables, detection=Detection(count=1))
     assert np.all(angle_deg(out[:, 0, :3], u) < 3.0)
 
 
@@ -358,8 +360,8 @@ def test_near_field_steering_keeps_the_high_band_usable_on_a_large_array(f_high)
     x = np.exp(-1j * w[None, None, :] * delay[:, :, None]).astype(np.complex64)
     err = {}
     for distance in (None, 1.6):
-        tables = sp.make_tables(pos, 48000, 1024, f_high=f_high, source_distance=distance)
-        err[distance] = angle_deg(sp.srp_phat(x, None, tables, count=1)[:, 0, :3], u)
+        tables = sp.make_tables(pos, 48000, 1024, Band(f_high=f_high), near_field=NearField(source_distance=distance))
+        err[distance] = angle_deg(sp.srp_phat(x, None, tables, detection=Detection(count=1))[:, 0, :3], u)
     assert np.median(err[1.6]) < 0.05 and np.percentile(err[1.6], 95) < 0.5, np.percentile(err[1.6], [50, 95])
     assert np.median(err[None]) > 1.0
 
@@ -367,7 +369,7 @@ def test_near_field_steering_keeps_the_high_band_usable_on_a_large_array(f_high)
 def test_near_field_refinement_derivatives_match_finite_differences():
     rng = np.random.default_rng(15)
     pos = positions("manyears_robot8")
-    tables = sp.make_tables(pos, 48000, 1024, source_distance=1.6)
+    tables = sp.make_tables(pos, 48000, 1024, near_field=NearField(source_distance=1.6))
     # a smooth correlation map: low-pass random correlations
     n = 30
     raw = rng.standard_normal((n, len(tables.pairs), tables.lags))
@@ -418,7 +420,7 @@ def test_far_away_near_field_steering_is_the_plane_wave_model():
     pos = positions("cube8")
     u = random_directions(50, np.random.default_rng(5))
     plane = sp.make_tables(pos, 48000, 1024)
-    far = sp.make_tables(pos, 48000, 1024, source_distance=1e6)
+    far = sp.make_tables(pos, 48000, 1024, near_field=NearField(source_distance=1e6))
     np.testing.assert_allclose(far.pair_delays(u), plane.pair_delays(u), atol=1e-10)
     np.testing.assert_array_equal(far.fine_index, plane.fine_index)
 
