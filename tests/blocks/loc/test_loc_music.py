@@ -53,8 +53,8 @@ def test_music_single_source_on_a_robot_array_at_full_resolution():
 # ----------------------------------------------------------------------------------- the MUSIC family
 import pytest  # noqa: E402
 
-from flowears.blocks.loc.music import MusicState, music  # noqa: E402
 from flowears.blocks.loc.groups import Detection, SearchGrid  # noqa: E402
+from flowears.blocks.loc.music import MusicState, music  # noqa: E402
 from flowears.blocks.loc.srp_phat import make_tables  # noqa: E402
 
 METHODS = ("sevd", "gevd", "gsvd")
