@@ -6,9 +6,9 @@ from loc_planewave import TETRA4, C, angle_deg, plane_wave, random_directions, s
 
 from flowears.arrays import MicArray
 from flowears.block import BlockError, StreamMeta
+from flowears.blocks.geometry import NearField
 from flowears.blocks.loc import SrpPhat
 from flowears.blocks.loc import grid as sp_grid
-from flowears.blocks.geometry import NearField
 from flowears.blocks.loc import srp_phat as sp
 from flowears.blocks.loc.groups import Band, Detection
 from flowears.testing import run_block
