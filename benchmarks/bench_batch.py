@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/bench_batch.py`` (a few minutes; the scenes are simulated once and cached).
 The runs: ``graphs/manyears.yaml`` on ``--scenes`` one-talker scenes (3 s, 16 kHz, the 4-microphone board;
-the scene of tests/batch, at noise seeds 0..N-1) times a sweep of 4 values of ``e_t``, each scored as
+at noise seeds 0..N-1) times a sweep of 4 values of ``e_t``, each scored as
 ``flowears eval`` scores it.  Side by
 side, in the same session:
 
@@ -33,7 +33,7 @@ ARGS = {"hop": 256, "frame": 512, "f_high": 8000}
 #: A sweep as a tuning session would do one (the localizer's energy threshold): 4 runs per scene.
 SWEEP = {"e_t": [0.001, 0.0015, 0.002, 0.0025]}
 
-# One talker in a small room (the scene of tests/batch/test_batch.py).
+# One talker in a small room: a run of a third of a second, so that the engine's own costs show.
 SCENE = """\
 scene: 1
 name: batch_tiny

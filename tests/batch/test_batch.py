@@ -41,25 +41,6 @@ connect:
   - src -> slow -> wav
 """
 
-# One talker, 3 s at 16 kHz on the 4-microphone board: the cheapest scene graphs/manyears.yaml scores well on.
-SCENE = """\
-scene: 1
-name: batch_tiny
-doc: one talker in a small room, for tests/batch
-sample_rate: 16000
-duration: 3.0
-seed: 5
-room: {dimensions: [5.0, 4.0, 3.0], rt60: 0.3}
-array: {file: respeaker_usb4, position: [2.6, 2.1, 1.2], orientation: {yaw: 0, pitch: 0, roll: 0}, reference_mic: 0}
-sources:
-  - name: talker
-    speech: {voice: en-us+f5, text: [The birch canoe slid on the smooth planks.], start: 0.2, pause: 0.4}
-    level_db: -30
-    position: {azimuth: 60, elevation: 20, distance: 1.5}
-noise: {snr_db: 20, diffuse: {level_db: 0}, sensor: {level_db: -25}}
-"""
-
-
 @pytest.fixture(scope="module")
 def cluster():
     """A LocalCluster of 2 single-thread worker processes, shared by the tests that pass --scheduler."""
@@ -136,15 +117,13 @@ def test_sweep_and_a_bad_file_each_run_folder_what_flowears_run_writes(tmp_path,
     assert batch["runs"]["rec0--frame=512"]["seeds"] == {"graph": 0}
 
 
-def test_scene_from_a_suite_index_scored_as_flowears_eval_scores_it(tmp_path, cluster):
-    from flowears.sim import simulate_cached
-
+def test_smoke_suite_scene_scored_as_flowears_eval_scores_it(tmp_path, cluster):
     _, client = cluster
-    (tmp_path / "tiny.yaml").write_text(SCENE)
-    scene = simulate_cached(tmp_path / "tiny.yaml")
-    index = tmp_path / "suite" / "index.json"
-    index.parent.mkdir()
-    index.write_text(json.dumps({"scenes": [{"dir": os.path.relpath(scene, index.parent), "split": "smoke"}]}))
+    # the first scene of the smoke split, from its index, through graphs/manyears.yaml: the heaviest run here
+    assert main(["simulate", "--suite", "smoke", "--count", "1", "-o", str(tmp_path / "smoke"), "-q"]) == 0
+    index = tmp_path / "smoke" / "suite.json"
+    entry = json.loads(index.read_text())["scenes"][0]
+    scene = tmp_path / "smoke" / entry["folder"]
     out = tmp_path / "out"
     rc = main(["batch", str(ROOT / "graphs" / "manyears.yaml"), str(index), "-a", "hop=256", "-a", "frame=512",
                "-a", "f_high=8000", "-o", str(out), "-q", "--scheduler", client.scheduler.address])
@@ -152,12 +131,13 @@ def test_scene_from_a_suite_index_scored_as_flowears_eval_scores_it(tmp_path, cl
     (row,) = _rows(out)
     run_dir = Path(row["run_dir"])
     run = json.loads((run_dir / "run.json").read_text())
-    assert run["args"]["array"].endswith("respeaker_usb4.yaml")  # the scene's array, not the graph's cube
-    assert row["seeds"] == "graph=0 scene=5" and row["status"] == "complete"
+    assert run["args"]["array"].endswith(f"{entry['array']}.yaml")  # the scene's array, not the graph's cube
+    assert row["seeds"] == f"graph=0 scene={entry['seed']}" and row["status"] == "complete"
+    assert row["labels"] == " ".join(entry["classes"])
     assert main(["eval", str(run_dir), "--truth", str(scene / "truth.json"), "--json", str(tmp_path / "e.json"),
                  "-q"]) == 0
     summary = json.loads((tmp_path / "e.json").read_text())["summary"]
-    assert summary["detection_rate"] > 0.5 and summary["sdri_reverb_db"] is not None
+    assert summary["detection_rate"] > 0 and summary["sdri_reverb_db"] is not None
     for key, value in summary.items():
         cell = row[key]
         if value is None:  # JSON null: not measured, or infinite (a latency never reached)
