@@ -12,7 +12,7 @@ EPILOG = """\
 examples:
   flowears batch graphs/passthrough.yaml rec/*.wav -o out/batch
   flowears batch graphs/manyears.yaml scenes/* --sweep loc.count=2,4 --sweep track.delete_time=0.35,0.5 -o out/sweep
-  flowears batch graphs/manyears.yaml suite/smoke/index.json -o out/smoke --workers 2
+  flowears batch graphs/manyears.yaml scenes/smoke/suite.json -o out/smoke --workers 2   (flowears simulate --suite)
   flowears batch graphs/manyears.yaml scenes/* -o out/big --scheduler tcp://host:8786
 
 OUT/results.csv: one row per run; OUT/summary.md: mean and worst per sweep point; OUT/metrics.png;
