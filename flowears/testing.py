@@ -7,6 +7,7 @@ Regenerate golden files on purpose with ``FLOWEARS_UPDATE_GOLDENS=1 pytest ...``
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +83,24 @@ def run_graph(graph: str | Path, args: dict[str, Any] | None = None, sets: dict[
     from flowears.api import run
 
     return run(graph, args=args, sets=sets, taps=list(taps), **options)
+
+
+def swap_type(text: str, block: str, new_type: str, extra: str | None = None) -> str:
+    """A graph file's text with the ``type:`` of ``block`` replaced, and nothing else changed.
+
+    The block must be written on its own line as ``  ID: {type: OLD, ...}`` (the style of the shipped
+    graphs); ``extra`` (e.g. ``"method: gevd"``) is added right after the type.  This is the one-line edit
+    a user makes to swap a method, as graph-level tests and benchmarks do it.
+
+    Raises
+    ------
+    ValueError
+        If the block is not on exactly one such line.
+    """
+    line = re.compile(rf"^(  {re.escape(block)}:\s*\{{type: )[\w.]+([,}}])", re.M)
+    if len(line.findall(text)) != 1:
+        raise ValueError(f"block {block!r} is not on one line written '  {block}: {{type: ...}}'")
+    return line.sub(lambda m: m.group(1) + new_type + (f", {extra}" if extra else "") + m.group(2), text)
 
 
 def updating_goldens() -> bool:

@@ -8,13 +8,13 @@ seconds of the demo.  A sibling that cannot use a shared parameter documents why
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import pytest
 import soundfile as sf
 
 from flowears.cli import main
+from flowears.testing import swap_type
 
 ROOT = Path(__file__).resolve().parents[2]
 GRAPH = ROOT / "graphs" / "manyears.yaml"
@@ -29,20 +29,13 @@ SWAPS = [  # (block id in the graph, type there now, the sibling swapped in, ext
 ]
 
 
-def swapped(block: str, old: str, new: str, extra: str | None) -> str:
-    """The graph's text with ``type: OLD`` replaced on ``block``'s line, and nothing else changed."""
-    text = GRAPH.read_text()
-    line = re.compile(rf"^(  {block}:\s*\{{type: ){re.escape(old)}([,}}])", re.M)
-    assert len(line.findall(text)) == 1, f"{block}: {old} is not on one line of {GRAPH}"
-    repl = rf"\g<1>{new}" + (f", {extra}" if extra else "") + r"\g<2>"
-    return line.sub(repl, text)
-
-
 @pytest.mark.parametrize("block,old,new,extra", SWAPS,
                          ids=[f"{new}{'-' + extra.split()[-1] if extra else ''}" for _, _, new, extra in SWAPS])
 def test_a_sibling_swaps_in_with_one_line(tmp_path, capsys, block, old, new, extra):
     graph = tmp_path / "manyears.yaml"
-    graph.write_text(swapped(block, old, new, extra))
+    text = GRAPH.read_text()
+    assert f"  {block}:" in text and f"{{type: {old}" in text, f"the standard graph's {block} is not {old}"
+    graph.write_text(swap_type(text, block, new, extra))
     assert main(["check", str(graph)]) == 0, capsys.readouterr().err
     out = tmp_path / "out"
     assert main(["run", str(graph), "-o", str(out), "--seconds", "2", "-q"]) == 0, capsys.readouterr().err
