@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import tempfile
 import time
 from pathlib import Path
 
 import flowears
+from flowears.testing import swap_type
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -61,11 +61,11 @@ def main() -> None:
         # The paper's tracker: a particle filter of 500 particles per source (the graph's default is Kalman).
         text = graph.read_text()
         pf_graph = work / "manyears_pf.yaml"
-        # Same tracker settings, minus the Kalman-only ones (the IMM's still model).
-        pf_text = re.sub(r"type: track\.Kalman", "type: track.ParticleFilter, particles: 500", text)
-        pf_text = re.sub(r", (still_motion|model_switch_rate): \[[^]]*\]|, model_switch_rate: [0-9.e-]+", "", pf_text)
-        if "track.ParticleFilter" not in pf_text:
-            raise SystemExit("bench_manyears: could not swap the graph's tracker for the particle filter")
+        # the one-line swap: the same tracker lines (the particle filter ignores the Kalman filter's own)
+        try:
+            pf_text = swap_type(text, "track", "track.ParticleFilter", "particles: 500")
+        except ValueError as exc:
+            raise SystemExit(f"bench_manyears: could not swap the graph's tracker: {exc}") from None
         pf_graph.write_text(pf_text)
         # processes None: the scheduler's default (one pipeline stage per core); 1: everything in one process.
         configs = [("flowears, graph defaults (Kalman tracker)", graph, {}, None),
