@@ -11,8 +11,8 @@ only what is missing), then this script reads ``results.csv`` and each run's ``e
 split and per scene class (``static``, ``moving``, ``crossing``, ``onoff``, ``many-talkers``,
 ``reverberant``, and each array), the scene count and the means of: detection, median localization error,
 ids per talker (distinct track ids matched to a talker, 1 is ideal), the share of a talker's matched
-time held by its main id, ghost seconds (time of tracks matched to no talker), SIR gain and STOI of the
-separated audio.  ``--markdown FILE`` also writes the tables.
+time held by its main id, ghost seconds (time of tracks matched to no talker), SIR gain (scenes of two talkers or more: with
+one there is no interference) and STOI of the separated audio.  ``--markdown FILE`` also writes the tables.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ COLUMNS = [  # (key of a scene's row, heading, format)
 
 
 def identity(eval_json: Path) -> dict[str, float]:
-    """Ids per talker and the main id's share of the talker's matched time, from a run's ``eval.json``."""
+    """Ids per talker and the main id's share of the talker's matched time, from a run's ``eval.json``;
+    ``talkers``, their count."""
     try:
         sources = json.loads(eval_json.read_text()).get("sources", {})
     except (OSError, ValueError):
@@ -51,8 +52,9 @@ def identity(eval_json: Path) -> dict[str, float]:
             ids.append(len(matched))
             shares.append(max(matched.values()) / sum(matched.values()))
     if not ids:
-        return {}
-    return {"ids_per_talker": sum(ids) / len(ids), "main_id_share": sum(shares) / len(shares)}
+        return {"talkers": len(sources)}
+    return {"ids_per_talker": sum(ids) / len(ids), "main_id_share": sum(shares) / len(shares),
+            "talkers": len(sources)}
 
 
 def scene_rows(batch_dir: Path) -> list[dict]:
@@ -69,6 +71,8 @@ def scene_rows(batch_dir: Path) -> list[dict]:
                 except ValueError:
                     out[key] = None
             out.update(identity(Path(row["run_dir"]) / "eval.json"))
+            if out.get("talkers", 0) < 2:   # SIR needs an interferer: with one talker it is not defined
+                out["siri_reverb_db"] = None
             rows.append(out)
     return rows
 

@@ -18,7 +18,8 @@ from scipy.fft import irfft, next_fast_len, rfft
 def _db(num: float, den: float) -> float:
     """``10 log10(num / den)`` with a floor so that a perfect estimate gives a large finite number."""
     tiny = np.finfo(float).tiny
-    return float(10.0 * np.log10(max(num, tiny) / max(den, tiny)))
+    # the difference of the logarithms: the ratio itself overflows when the denominator is near the floor
+    return float(10.0 * (np.log10(max(num, tiny)) - np.log10(max(den, tiny))))
 
 
 class Projector:
