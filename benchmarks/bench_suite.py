@@ -11,8 +11,9 @@ only what is missing), then this script reads ``results.csv`` and each run's ``e
 split and per scene class (``static``, ``moving``, ``crossing``, ``onoff``, ``many-talkers``,
 ``reverberant``, and each array), the scene count and the means of: detection, median localization error,
 ids per talker (distinct track ids matched to a talker, 1 is ideal), the share of a talker's matched
-time held by its main id, ghost seconds (time of tracks matched to no talker), SIR gain (scenes of two talkers or more: with
-one there is no interference) and STOI of the separated audio.  ``--markdown FILE`` also writes the tables.
+time held by its main id, ghost seconds (time of tracks matched to no talker), SIR gain (scenes of two
+talkers or more: with one there is no interference) and STOI of the separated audio.  ``--markdown
+FILE`` also writes the tables.
 """
 
 from __future__ import annotations
