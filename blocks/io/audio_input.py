@@ -6,10 +6,10 @@ from typing import Any
 
 import numpy as np
 
-from flowears.arrays import MicArray
 from flowears.block import RunContext, Source, StreamMeta
 from flowears.blocks.io.file_source import FORMATS, FileSource
-from flowears.blocks.io.nonfinite import nonfinite_param
+from flowears.blocks.io.stream import InputStream
+from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import Out, Samples
 
@@ -32,9 +32,7 @@ class AudioInput(Source):
 
     samples = Out(Samples("M", "H"))
     input = Param(str, doc="audio file, 'demo', or a sound-card spec such as device:NAME or profile:NAME")
-    array = Param(MicArray, default=None, doc="microphone array of the input (checked against its channels)")
-    hop = Param(int, default=512, ge=1, le=65536, unit="samples", bind="H", doc="samples per frame")
-    duration = Param(float, default=None, gt=0, nullable=True, unit="s", doc="stop after this much input")
+    stream = Uses(InputStream)
     format = Param(str, default="auto", choices=FORMATS, doc="files: 'raw' for ManyEars int16 interleaved")
     channels = Param(int, default=None, ge=1, le=256, nullable=True, doc="files: channel count of a raw file")
     sample_rate = Param(float, default=None, gt=0, nullable=True, unit="Hz",
@@ -44,7 +42,6 @@ class AudioInput(Source):
     device_options = Param(dict, default={}, fields="flowears.blocks.io.device:DeviceSource",
                            exclude=("device", "array", "hop", "sample_rate", "record", "duration", "nonfinite"),
                            doc="devices: more io.DeviceSource parameters (buffer, profile, ...)")
-    nonfinite = nonfinite_param()
 
     def __init__(self, **values: Any) -> None:
         super().__init__(**values)
@@ -52,14 +49,12 @@ class AudioInput(Source):
         if _is_device(self.input):
             from flowears.blocks.io.device import DeviceSource
 
-            extra = {k: v for k, v in (("sample_rate", self.sample_rate), ("record", self.record),
-                                       ("duration", self.duration), ("nonfinite", self.nonfinite)) if v is not None}
-            self.inner: Source = DeviceSource(_resolve=resolve, device=self.input, array=self.array, hop=self.hop,
+            extra = {k: v for k, v in (("sample_rate", self.sample_rate), ("record", self.record)) if v is not None}
+            self.inner: Source = DeviceSource(_resolve=resolve, device=self.input, **self.stream.asdict(),
                                               **{**extra, **self.device_options})
         else:
-            self.inner = FileSource(_resolve=resolve, path=self.input, array=self.array, hop=self.hop,
-                                    duration=self.duration, format=self.format, channels=self.channels,
-                                    sample_rate=self.sample_rate, nonfinite=self.nonfinite)
+            self.inner = FileSource(_resolve=resolve, path=self.input, **self.stream.asdict(), format=self.format,
+                                    channels=self.channels, sample_rate=self.sample_rate)
         self.live = bool(getattr(self.inner, "live", False))
 
     def derive(self, meta: StreamMeta) -> StreamMeta:

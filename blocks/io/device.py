@@ -19,7 +19,8 @@ import numpy as np
 
 from flowears.arrays import MicArray
 from flowears.block import Block, BlockError, RunContext, Source, StreamMeta
-from flowears.blocks.io.nonfinite import FiniteGuard, nonfinite_param
+from flowears.blocks.io.nonfinite import FiniteGuard
+from flowears.blocks.io.stream import InputStream
 from flowears.devices import (
     FORMATS,
     DeviceError,
@@ -34,6 +35,7 @@ from flowears.devices import (
     find_profile,
     import_sounddevice,
 )
+from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import In, Out, Samples
 
@@ -209,8 +211,7 @@ class DeviceSource(Source):
                    "jack:NAME (see docs/devices.md)")
     profile = Param(str, default=None, nullable=True, doc="hardware/devices profile; default: the one that "
                     "recognises the device; 'none' for no profile")
-    array = Param(MicArray, default=None, doc="microphone array (M checked against the channels); default: "
-                  "the profile's array")
+    stream = Uses(InputStream)
     channels = Param(int, default=None, ge=1, le=256, nullable=True, doc="device channels to open; default: "
                      "from channel_map, the array or the profile")
     channel_map = Param(list[int], default=None, nullable=True, length=(1, None), ge=0,
@@ -219,17 +220,14 @@ class DeviceSource(Source):
                         "rate, else 48000")
     format = Param(str, default=None, nullable=True, choices=tuple(FORMATS), doc="sample format asked of "
                    "PortAudio; default: the profile's, else float32")
-    hop = Param(int, default=512, ge=1, le=65536, unit="samples", bind="H", doc="samples per frame")
     buffer = Param(float, default=2.0, gt=0, unit="s", doc="ring buffer capacity between the sound card "
                    "and the graph")
     latency = Param(float, default=None, gt=0, nullable=True, unit="s", doc="PortAudio suggested latency; "
                     "default: the device's high latency")
     blocksize = Param(int, default=0, ge=0, unit="samples", doc="frames per PortAudio callback (0: any)")
-    duration = Param(float, default=None, gt=0, nullable=True, unit="s", doc="stop after this much audio")
     record = Param(str, default=None, nullable=True, output="file", doc="save the input the graph receives to this WAV")
     stall_timeout = Param(float, default=2.0, gt=0, unit="s", doc="end the run when the device delivers "
                           "nothing for this long")
-    nonfinite = nonfinite_param()
 
     # --------------------------------------------------------------- checks
     def _get_plan(self) -> Plan:

@@ -11,10 +11,11 @@ from typing import Any
 import numpy as np
 import soundfile as sf
 
-from flowears.arrays import MicArray
 from flowears.block import BlockError, RunContext, Source, StreamMeta
-from flowears.blocks.io.nonfinite import FiniteGuard, nonfinite_param
+from flowears.blocks.io.nonfinite import FiniteGuard
+from flowears.blocks.io.stream import InputStream
 from flowears.blocks.io.wavheader import STREAMING, DataChunk, data_chunk
+from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import Out, Samples
 
@@ -118,10 +119,7 @@ class FileSource(Source):
     format = Param(str, default="auto", choices=FORMATS, doc="'raw' for ManyEars int16 interleaved files")
     channels = Param(int, default=None, ge=1, le=256, nullable=True, doc="channel count of a raw file")
     sample_rate = Param(float, default=None, gt=0, nullable=True, unit="Hz", doc="sample rate of a raw file")
-    hop = Param(int, default=512, ge=1, le=65536, unit="samples", bind="H", doc="samples per frame")
-    array = Param(MicArray, default=None, doc="microphone array of the recording (checked against channels)")
-    duration = Param(float, default=None, gt=0, nullable=True, unit="s", doc="read at most this much")
-    nonfinite = nonfinite_param()
+    stream = Uses(InputStream)
 
     @property
     def input_file(self) -> Path:
