@@ -13,12 +13,12 @@ from pathlib import Path
 
 import jsonschema
 import pytest
-from conftest import ROOT, write_noise
 
 from flowears.block import Block, ParamProblems
 from flowears.cli import main
 from flowears.params import Param, ParamError
 from flowears.reference import _param_schema, block_text
+from tests.conftest import ROOT, write_noise
 
 MANYEARS = ROOT / "graphs" / "manyears.yaml"
 CLI = "<command line>:1:1"
