@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from flowears.arrays import MicArray
-from flowears.block import Block, BlockError, ParamProblems, StreamMeta
+from flowears.block import Block, BlockError, ParamProblems, RunContext, StreamMeta
 
 COLLINEAR_TOLERANCE = 1e-3  # m: microphones this close to a line count as on it (as planar.PLANAR_TOLERANCE)
 
@@ -71,3 +71,30 @@ def own_array_size(block: Block) -> dict[str, int]:
     """``sizes`` of a block with an ``array`` parameter: M is its microphone count, so the checker
     compares it with the spectra's channels before anything runs."""
     return {"M": block.array.count} if block.array is not None else {}
+
+
+def stream_array(block: Block, meta: StreamMeta) -> MicArray:
+    """The block's ``array`` parameter, else the stream's; a :class:`BlockError` if neither is known."""
+    arr = block.array if block.array is not None else meta.array
+    if arr is None:
+        raise BlockError(f"{block.type_name} needs the microphone geometry: set its 'array' parameter "
+                         "(a file of hardware/arrays/ or a list of [x, y, z]) or use a source that carries one")
+    return arr
+
+
+def array_for_run(block: Block, ctx: RunContext) -> MicArray:
+    """The array a localizer runs with, checked against the stream and the spectra's channel count."""
+    check_stream(block, ctx.meta)
+    arr = stream_array(block, ctx.meta)
+    if ctx.sizes.get("M") not in (None, arr.count):
+        raise BlockError(f"{block.type_name}: the array {arr.name} has {arr.count} microphones but the "
+                         f"spectra have {ctx.sizes['M']} channels")
+    return arr
+
+
+def check_stream(block: Block, meta: StreamMeta) -> None:
+    """Raise a :class:`BlockError` unless the stream says its sample rate and frame length."""
+    missing = [n for n in ("sample_rate", "frame_length") if getattr(meta, n) is None]
+    if missing:
+        raise BlockError(f"{block.type_name} needs {' and '.join(missing)} on its input stream "
+                         "(connect it after an STFT)")

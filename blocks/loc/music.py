@@ -28,27 +28,22 @@ import dataclasses
 
 import numpy as np
 
-from flowears.arrays import SPEED_OF_SOUND, MicArray
-from flowears.block import Block, BlockError, RunContext, StreamMeta
-from flowears.blocks.geometry import NearField, near_field_problems
-from flowears.groups import Uses
+from flowears.block import BlockError, RunContext
 from flowears.params import Param
-from flowears.ports import In, Out, Potentials, Spectra, Weights
+from flowears.ports import In, Weights
 
-from .checks import check_band, check_geometry, own_array_size
-from .groups import Band, Detection, SearchGrid
+from .base import Localizer
+from .checks import array_for_run
+from .groups import Detection, SearchGrid
 from .planar import fold_to_side, planar_normal
 from .srp_phat import (
     SrpTables,
     _lag_positions,
     _sample_cubic,
-    array_for_run,
-    check_stream,
     correlations,
     make_tables,
     probabilities,
     search,
-    stream_array,
     weighted_phat,
 )
 from .subspace import (
@@ -240,26 +235,18 @@ def music(spectra: np.ndarray, weights: np.ndarray | None, state: MusicState,
     return out
 
 
-class Music(Block):
+class Music(Localizer):
     """Potential sources by broadband MUSIC (SEVD, GEVD or GSVD) over an icosphere grid; a drop-in for
     ``loc.SrpPhat`` (same ports, energy scale, band, grid, near-field steering and search)."""
 
     cost = 10.0  # relative CPU per frame (flowears.stages; SrpPhat 6.3): measured 1.4-1.6 times SrpPhat's
 
-    spectra = In(Spectra("M", "K"), doc="STFT frames")
     weights = In(Weights("M", "K"), optional=True,
                  doc="SNR weights zeta (noise.SnrWeight); they also tell GEVD/GSVD where the noise is alone. "
                      "None: all 1")
-    potentials = Out(Potentials("Q"), doc="x, y, z (unit vector), energy, probability")
-    array = Param(MicArray, default=None, doc="microphone geometry; default: the array carried by the stream")
     method = Param(str, default="sevd", choices=METHODS,
                    doc="subspace: eigenvectors of R (sevd), of R whitened by the noise correlation K (gevd), "
                        "or left singular vectors of K^-1 R (gsvd; HARK)")
-    detection = Uses(Detection)
-    band = Uses(Band)
-    grid = Uses(SearchGrid)
-    near_field = Uses(NearField)
-    speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
     bins = Param(int, default=24, ge=1, doc="sub-bands of the band, each one correlation matrix averaged over "
                                              "its bins (an eigendecomposition per sub-band and frame)")
     signals = Param(int, default=2, ge=1, doc="dimension of the signal subspace (sources expected at once; "
@@ -271,17 +258,6 @@ class Music(Block):
     noise_threshold = Param(float, default=0.1, gt=0, le=1,
                             doc="gevd, gsvd: a bin of a frame is noise only where its mean SNR weight is below "
                                 "this (noise.SnrWeight gives stationary noise about 0.04)")
-
-    def derive(self, meta: StreamMeta) -> StreamMeta:
-        check_stream(self, meta)
-        arr = stream_array(self, meta)
-        check_geometry(self, arr, meta)
-        check_band(self, meta)
-        near_field_problems(self.near_field, arr)
-        return meta
-
-    def sizes(self, meta: StreamMeta) -> dict[str, int]:
-        return own_array_size(self)
 
     def start(self, ctx: RunContext) -> None:
         self.ctx = ctx

@@ -42,14 +42,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowears.arrays import SPEED_OF_SOUND, MicArray
-from flowears.block import Block, BlockError, ParamProblems, RunContext, StreamMeta
-from flowears.blocks.geometry import NearField, near_field_problems
-from flowears.groups import Uses
+from flowears.arrays import SPEED_OF_SOUND
+from flowears.block import BlockError, ParamProblems, RunContext, StreamMeta
+from flowears.blocks.geometry import NearField
 from flowears.params import Param
-from flowears.ports import In, Out, Potentials, Spectra, Weights
 
-from .checks import check_band, check_geometry, own_array_size
+from .base import Localizer
+from .checks import array_for_run
 from .grid import Hierarchy, dot3, hierarchy, icosphere, tangent_basis
 from .groups import DEFAULT_PROBABILITIES, Band, Detection, SearchGrid
 from .planar import fold_to_side, planar_normal
@@ -1123,34 +1122,7 @@ def reestimate_directions(cross: np.ndarray, found: np.ndarray, tables: SrpTable
         found[:, q, :3] = u
 
 
-def stream_array(block: Block, meta: StreamMeta) -> MicArray:
-    """The block's ``array`` parameter, else the stream's; a :class:`BlockError` if neither is known."""
-    arr = block.array if block.array is not None else meta.array
-    if arr is None:
-        raise BlockError(f"{block.type_name} needs the microphone geometry: set its 'array' parameter "
-                         "(a file of hardware/arrays/ or a list of [x, y, z]) or use a source that carries one")
-    return arr
-
-
-def array_for_run(block: Block, ctx: RunContext) -> MicArray:
-    """The array a localizer runs with, checked against the stream and the spectra's channel count."""
-    check_stream(block, ctx.meta)
-    arr = stream_array(block, ctx.meta)
-    if ctx.sizes.get("M") not in (None, arr.count):
-        raise BlockError(f"{block.type_name}: the array {arr.name} has {arr.count} microphones but the "
-                         f"spectra have {ctx.sizes['M']} channels")
-    return arr
-
-
-def check_stream(block: Block, meta: StreamMeta) -> None:
-    """Raise a :class:`BlockError` unless the stream says its sample rate and frame length."""
-    missing = [n for n in ("sample_rate", "frame_length") if getattr(meta, n) is None]
-    if missing:
-        raise BlockError(f"{block.type_name} needs {' and '.join(missing)} on its input stream "
-                         "(connect it after an STFT)")
-
-
-class SrpPhat(Block):
+class SrpPhat(Localizer):
     """Potential sources by steered-response power with a weighted phase transform (paper section 2.2).
 
     A coarse-to-fine search of a subdivided-icosahedron grid refined off the grid, Q sources one after
@@ -1160,15 +1132,6 @@ class SrpPhat(Block):
 
     cost = 6.3  # relative CPU per frame (flowears.stages), at 2562 points and Q 4
 
-    spectra = In(Spectra("M", "K"), doc="STFT frames")
-    weights = In(Weights("M", "K"), optional=True, doc="SNR weights zeta (noise.SnrWeight); none: plain PHAT")
-    potentials = Out(Potentials("Q"), doc="x, y, z (unit vector), energy, probability")
-    array = Param(MicArray, default=None, doc="microphone geometry; default: the array carried by the stream")
-    detection = Uses(Detection)
-    band = Uses(Band)
-    grid = Uses(SearchGrid)
-    near_field = Uses(NearField)
-    speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
     position_sigma = Param(float, default=0.0, ge=0, unit="m",
                            doc="uncertainty of the microphone positions: max-filter each pair's correlation "
                                "over it (robust to geometry errors; costs sub-grid accuracy); 0: off")
@@ -1192,18 +1155,11 @@ class SrpPhat(Block):
         return []
 
     def derive(self, meta: StreamMeta) -> StreamMeta:
-        check_stream(self, meta)
-        arr = stream_array(self, meta)
-        check_geometry(self, arr, meta)
-        check_band(self, meta)
-        near_field_problems(self.near_field, arr)
+        super().derive(meta)
         if self.smoothing and meta.frame_rate is None:
             raise ParamProblems([("smoothing", "is a time, but the stream has no hop and sample rate: set it "
                                                "to 0 or connect a source that gives them")])
         return meta
-
-    def sizes(self, meta: StreamMeta) -> dict[str, int]:
-        return own_array_size(self)
 
     def start(self, ctx: RunContext) -> None:
         # the parameters were checked against the stream in derive, which the checker ran

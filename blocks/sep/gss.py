@@ -31,19 +31,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from flowears.arrays import SPEED_OF_SOUND, MicArray
-from flowears.block import Block, BlockError, RunContext, StreamMeta
-from flowears.blocks.geometry import NearField, near_field_problems
+from flowears.block import RunContext
+from flowears.blocks.sep.base import Separator
 from flowears.blocks.sep.steering import (
     Steering,
-    array_from,
-    check_stream,
     slot_changes,
     slot_runs,
 )
-from flowears.groups import Uses
 from flowears.params import Param
-from flowears.ports import In, Out, SourceSpectra, Spectra, Tracks
 
 # Floor of ||X||^2 / M in the decorrelation step: keeps silent bins finite without changing the
 # normalisation of any audible signal (16-bit quantisation noise alone gives ~1e-6 with N = 1024).
@@ -290,7 +285,7 @@ class GeometricSourceSeparation:
         return out
 
 
-class Gss(Block):
+class Gss(Separator):
     """Geometric source separation of the tracked sources (ManyEars section 2.4, eqs 35-42).
 
     One unmixing matrix per frequency bin, initialised from the tracked directions
@@ -302,11 +297,7 @@ class Gss(Block):
 
     cost = 3.7  # relative CPU per frame (flowears.stages): two sources; grows with the square of their number
 
-    spectra = In(Spectra("M", "K"), doc="microphone spectra (from dsp.Stft)")
-    tracks = In(Tracks("S"), doc="tracked sources: the directions to separate")
-    separated = Out(SourceSpectra("S", "K"), doc="separated source spectra, slot order of the tracks")
 
-    array = Param(MicArray, default=None, doc="microphone geometry; default: the array carried by the stream")
     mu = Param(float, default=0.05, gt=0, le=0.2,
                doc="normalised adaptation step per frame: the geometric error of well separated sources "
                    "shrinks by (1 - 2 mu) a frame (paper's mu=0.001 on its cube = 0.008)")
@@ -321,13 +312,6 @@ class Gss(Block):
                                "step (0: each frame's own, as eq 39)")
     init = Param(str, default="pinv", choices=("pinv", "das"),
                  doc="a new source's unmixing row: regularised pseudo-inverse of A, or delay-and-sum")
-    speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
-    near_field = Uses(NearField)   # the localizers' steering model: one line of the graph sets both
-
-    def derive(self, meta: StreamMeta) -> StreamMeta:
-        check_stream(meta, self.type_name)
-        near_field_problems(self.near_field, array_from(self.array, meta, self.type_name))
-        return meta
 
     def check_params(self) -> list[tuple[str, str]]:
         if 4 * self.mu * self.j1_weight > 1.5:  # the relative decorrelation step 4 mu j1_weight diverges above 1.5
@@ -335,21 +319,9 @@ class Gss(Block):
                                   f"got {self.j1_weight:g} x {self.mu:g} = {self.mu * self.j1_weight:g}")]
         return []
 
-    def sizes(self, meta: StreamMeta) -> dict[str, int]:
-        # M of the block's own array, so that the checker compares it with the spectra's channels
-        return {"M": self.array.count} if self.array is not None else {}
-
     def start(self, ctx: RunContext) -> None:
         meta = ctx.meta
-        arr = array_from(self.array, meta, self.type_name)
-        m, k = ctx.sizes["M"], ctx.sizes["K"]
-        if arr.count != m:
-            raise BlockError(f"{self.type_name}: the array {arr.name} has {arr.count} microphones but the "
-                             f"spectra have M={m}")
-        steering = Steering(arr.positions, meta.sample_rate, meta.frame_length, self.speed_of_sound,
-                            self.near_field)
-        if steering.k != k:
-            raise BlockError(f"{self.type_name}: K={k} does not match the frame length {meta.frame_length}")
+        steering = self.steering(ctx)
         self._gss = GeometricSourceSeparation(steering, ctx.sizes["S"], self.mu, self.j1_weight,
                                               self.regularization, self.init, meta.frame_length % 2 == 0,
                                               self.norm_smoothing)

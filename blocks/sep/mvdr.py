@@ -42,19 +42,14 @@ import math
 
 import numpy as np
 
-from flowears.arrays import SPEED_OF_SOUND, MicArray
-from flowears.block import Block, BlockError, RunContext, StreamMeta
-from flowears.blocks.geometry import NearField, near_field_problems
+from flowears.block import RunContext
+from flowears.blocks.sep.base import Separator
 from flowears.blocks.sep.steering import (
     Steering,
-    array_from,
-    check_stream,
     slot_changes,
     slot_runs,
 )
-from flowears.groups import Uses
 from flowears.params import Param
-from flowears.ports import In, Out, SourceSpectra, Spectra, Tracks
 
 _POWER_FLOOR = np.float32(1e-15)   # floor of the microphone power (as sep.Gss): silent bins stay finite
 _GRAM_FLOOR = 1e-3                 # relative floor of A^H R^-1 A's diagonal: coinciding directions stay bounded
@@ -230,7 +225,7 @@ class Lcmv:
         return out
 
 
-class Mvdr(Block):
+class Mvdr(Separator):
     """MVDR/LCMV beamformer per tracked source; same ports and steering lines as ``sep.Gss``.
 
     Each output keeps a unit response towards its source and nulls towards the other tracked
@@ -241,11 +236,7 @@ class Mvdr(Block):
 
     cost = 20.0  # relative CPU per frame (flowears.stages; Gss 3.7): measured 6 times Gss with two sources
 
-    spectra = In(Spectra("M", "K"), doc="microphone spectra (from dsp.Stft)")
-    tracks = In(Tracks("S"), doc="tracked sources: the directions to separate")
-    separated = Out(SourceSpectra("S", "K"), doc="separated source spectra, slot order of the tracks")
 
-    array = Param(MicArray, default=None, doc="microphone geometry; default: the array carried by the stream")
     noise_time = Param(float, default=1.0, gt=0, unit="s",
                        doc="time constant of each source's interference-and-noise covariance, counted in "
                            "frames where its track is inactive")
@@ -256,29 +247,10 @@ class Mvdr(Block):
     update = Param(int, default=16, ge=1, le=64,
                    doc="frames between two inversions of the covariances (the constraints follow the "
                        "tracks every frame)")
-    speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
-    near_field = Uses(NearField)   # the localizers' steering model: one line of the graph sets both
-
-    def derive(self, meta: StreamMeta) -> StreamMeta:
-        check_stream(meta, self.type_name)
-        near_field_problems(self.near_field, array_from(self.array, meta, self.type_name))
-        return meta
-
-    def sizes(self, meta: StreamMeta) -> dict[str, int]:
-        # M of the block's own array, so that the checker compares it with the spectra's channels
-        return {"M": self.array.count} if self.array is not None else {}
 
     def start(self, ctx: RunContext) -> None:
         meta = ctx.meta
-        arr = array_from(self.array, meta, self.type_name)
-        m, k = ctx.sizes["M"], ctx.sizes["K"]
-        if arr.count != m:
-            raise BlockError(f"{self.type_name}: the array {arr.name} has {arr.count} microphones but the "
-                             f"spectra have M={m}")
-        steering = Steering(arr.positions, meta.sample_rate, meta.frame_length, self.speed_of_sound,
-                            self.near_field)
-        if steering.k != k:
-            raise BlockError(f"{self.type_name}: K={k} does not match the frame length {meta.frame_length}")
+        steering = self.steering(ctx)
         alpha = math.exp(-meta.hop / (meta.sample_rate * self.noise_time))
         self._lcmv = Lcmv(steering, ctx.sizes["S"], alpha, self.loading, self.update,
                           meta.frame_length % 2 == 0)
