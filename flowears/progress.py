@@ -60,6 +60,9 @@ class Progress:
             self.stream.flush()
 
 
+KEPT_WARNINGS = 20  # falling-behind warnings kept in the live report (all are counted and printed)
+
+
 class LiveMonitor:
     """The real-time report of a live run: processing time per hop against the hop's duration.
 
@@ -86,6 +89,7 @@ class LiveMonitor:
         self._next = self._t0 + every
         self._behind_said = 0.0
         self.warnings: list[str] = []
+        self._warned = 0
 
     def notice(self, text: str) -> None:
         self.stream.write(text + "\n")
@@ -105,7 +109,9 @@ class LiveMonitor:
             where = f" in pipeline stage {stage + 1}" if len(self.procs) > 1 else ""
             msg = (f"live: processing is falling behind{where}: a hop took {per * 1e3:.1f} ms, its audio lasts "
                    f"{self.hop_seconds * 1e3:.1f} ms; the input buffer absorbs it until it overflows{self.hint}")
-            self.warnings.append(msg)
+            self._warned += 1
+            if len(self.warnings) < KEPT_WARNINGS:   # a live run may last for days: the report stays small
+                self.warnings.append(msg)
             self.notice(msg)
         if stage == 0 and now >= self._next:
             self._next = now + self.every
@@ -134,6 +140,7 @@ class LiveMonitor:
             "latency_ms": latency * 1e3,
             "sources": status,
             "warnings": list(self.warnings),
+            "warnings_total": self._warned,
         }
         if len(procs) > 1:
             out["stages_processing_ms_median"] = [m * 1e3 for m in medians]
