@@ -44,3 +44,13 @@ class Slow(Block):
 def noise_wav(tmp_path: Path) -> tuple[Path, np.ndarray]:
     path = tmp_path / "noise8.wav"
     return path, write_noise(path, 1.3)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Run tests/batch last.
+
+    Its Dask clusters leave threads in the test process (the client's event loop, the offload pool), and
+    the scheduler then refuses to fork pipeline stages (forking a process that runs other threads can
+    leave the child on a held lock): the tests of staged runs must come before them.
+    """
+    items.sort(key=lambda item: item.nodeid.replace("\\", "/").startswith("tests/batch/"))
