@@ -360,14 +360,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"needs a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"needs a number of at least 1, got {value}")
-    return value
+def whole_number(least: int):
+    """An argparse ``type`` for whole numbers of at least ``least``, with the error a user can act on."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"needs a whole number, got {text!r}") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"needs a number of at least {least}, got {value}")
+        return value
+
+    return parse
+
+
+_positive_int = whole_number(1)
 
 
 class SignalExit(KeyboardInterrupt):

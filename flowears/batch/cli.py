@@ -21,19 +21,9 @@ runs and does the rest. docs/batch.md describes every column.
 """
 
 
-def _nonnegative(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"needs a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"needs a number of at least 0, got {value}")
-    return value
-
-
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``batch`` subcommand (its handler is the ``func`` default)."""
-    from flowears.cli import _add_graph_options, _positive_int
+    from flowears.cli import _add_graph_options, _positive_int, whole_number
 
     p = subparsers.add_parser("batch", help=HELP, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
                               description=textwrap.dedent("""\
@@ -50,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_positive_int, metavar="N", help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786) instead of "
                                                           "a local cluster; workers need flowears and the files")
-    p.add_argument("--retries", type=_nonnegative, default=2,
+    p.add_argument("--retries", type=whole_number(0), default=2,
                    help="times a run is given to another worker when its worker dies (default 2)")
     p.add_argument("--no-audio", action="store_true", help="score without the separation metrics (faster)")
     p.add_argument("--excerpt", type=float, metavar="S", help="seconds of audio scored per source (eval's default: 4)")
