@@ -7,10 +7,10 @@ came from.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import heapq
+from dataclasses import dataclass
 from typing import Any
 
-import networkx as nx
 import numpy as np
 
 from flowears.block import Block, BlockError, ParamProblems, StreamMeta
@@ -43,11 +43,68 @@ class CheckedGraph:
     out_specs: dict[str, dict[str, PortSpec]]
     in_meta: dict[str, dict[str, StreamMeta]]
     sizes: dict[str, dict[str, int]]
-    nx_graph: Any = field(repr=False, default=None)
 
     @property
     def sources(self) -> list[str]:
         return [b for b in self.order if not self.blocks[b].inputs]
+
+    @property
+    def nx_graph(self) -> Any:
+        """The block graph as a ``networkx.DiGraph`` (for drawing; networkx is imported only here)."""
+        import networkx as nx
+
+        g = nx.DiGraph()
+        g.add_nodes_from(self.graph.nodes)
+        g.add_edges_from((e.src, dst) for dst, edges in self.in_edges.items() for e in edges.values())
+        return g
+
+
+def topological_order(successors: dict[str, set[str]]) -> list[str]:
+    """The nodes of an acyclic graph, each after its predecessors, the smallest name first among the ready ones.
+
+    Kahn's algorithm with a heap: the order networkx's ``lexicographical_topological_sort`` gives, without
+    importing networkx (a third of a second) for one sort.  ``successors`` maps every node to its successors.
+    """
+    indegree = dict.fromkeys(successors, 0)
+    for nexts in successors.values():
+        for n in nexts:
+            indegree[n] += 1
+    ready = [n for n, d in indegree.items() if d == 0]
+    heapq.heapify(ready)
+    order = []
+    while ready:
+        node = heapq.heappop(ready)
+        order.append(node)
+        for n in successors[node]:
+            indegree[n] -= 1
+            if indegree[n] == 0:
+                heapq.heappush(ready, n)
+    return order
+
+
+def simple_cycles(successors: dict[str, set[str]], rank: dict[str, int]) -> list[list[str]]:
+    """Every elementary cycle of a directed graph, each once, starting at its node of lowest ``rank``.
+
+    A depth-first search from each node that visits only nodes of higher rank (graph files have a few dozen
+    blocks and few cycles, if any): each cycle is found once, from its lowest node.  Cycles come in the order
+    of their first node's rank, then of the search.
+    """
+    cycles = []
+    for start in sorted(successors, key=rank.__getitem__):
+        path, on_path = [start], {start}
+        stack = [iter(sorted(successors[start], key=rank.__getitem__))]
+        while stack:
+            nxt = next(stack[-1], None)
+            if nxt is None:
+                stack.pop()
+                on_path.discard(path.pop())
+            elif nxt == start:
+                cycles.append(list(path))
+            elif nxt not in on_path and rank[nxt] > rank[start]:
+                path.append(nxt)
+                on_path.add(nxt)
+                stack.append(iter(sorted(successors[nxt], key=rank.__getitem__)))
+    return cycles
 
 
 def param_sizes(block: Block) -> dict[str, int]:
@@ -152,8 +209,7 @@ def check_graph(graph: Graph, errors: Collector | None = None) -> CheckedGraph:
         if block is not None:
             blocks[node_id] = block
     in_edges: dict[str, dict[str, Edge]] = {n: {} for n in graph.nodes}
-    g = nx.DiGraph()
-    g.add_nodes_from(graph.nodes)
+    successors: dict[str, set[str]] = {n: set() for n in graph.nodes}
     for edge in graph.edges:
         src, dst = graph.nodes[edge.src], graph.nodes[edge.dst]
         ok = True
@@ -192,7 +248,7 @@ def check_graph(graph: Graph, errors: Collector | None = None) -> CheckedGraph:
                          edge.chain)
             continue
         in_edges[edge.dst][edge.dst_port] = edge
-        g.add_edge(edge.src, edge.dst)
+        successors[edge.src].add(edge.dst)
     for node_id, node in graph.nodes.items():
         if node.cls is None or node_id in graph.dangling or graph.incomplete:
             continue
@@ -200,11 +256,7 @@ def check_graph(graph: Graph, errors: Collector | None = None) -> CheckedGraph:
             if not port.optional and name not in in_edges[node_id]:
                 errors.error(f"required input {node_id}.{name} ({port.type.describe()}) is not connected",
                              node.pos, f"add a connection like 'SOMEBLOCK.PORT -> {node_id}.{name}'", node.chain)
-    cycles = list(nx.simple_cycles(g))
-    file_order = {n: i for i, n in enumerate(graph.nodes)}
-    for cycle in cycles:
-        start = min(range(len(cycle)), key=lambda i: file_order[cycle[i]])
-        cycle = cycle[start:] + cycle[:start]
+    for cycle in simple_cycles(successors, {n: i for i, n in enumerate(graph.nodes)}):
         names = " -> ".join([*cycle, cycle[0]])
         first = graph.nodes[cycle[0]]
         errors.error(f"the graph has a cycle: {names}", first.pos,
@@ -214,9 +266,8 @@ def check_graph(graph: Graph, errors: Collector | None = None) -> CheckedGraph:
     if errors:
         if own:
             errors.raise_if_any()
-        return CheckedGraph(graph, blocks, [], in_edges, {}, {}, {}, g)
-    order = list(nx.lexicographical_topological_sort(g))
-    checked = CheckedGraph(graph, blocks, order, in_edges, {}, {}, {}, g)
+        return CheckedGraph(graph, blocks, [], in_edges, {}, {}, {})
+    checked = CheckedGraph(graph, blocks, topological_order(successors), in_edges, {}, {}, {})
     _propagate(checked, errors)
     if own:
         errors.raise_if_any()

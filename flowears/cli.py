@@ -284,7 +284,11 @@ def cmd_reference(ns: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+CORE_COMMANDS = ("run", "check", "blocks", "draw", "schema", "reference")
+
+
+def build_parser(extras: bool = True) -> argparse.ArgumentParser:
+    """The command line; without ``extras``, only the core commands (the domains' modules are not imported)."""
     parser = argparse.ArgumentParser(prog="flowears", description=DESCRIPTION,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     from flowears import __version__
@@ -345,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="docs/reference.md", help="default: docs/reference.md")
     p.set_defaults(func=cmd_reference)
 
-    for module in EXTRA_COMMANDS:
+    for module in EXTRA_COMMANDS if extras else ():
         try:
             importlib.import_module(module).register(sub)
         except ImportError as exc:
@@ -399,7 +403,9 @@ def _unavailable(name: str, exc: ImportError):
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    words = [w for w in (sys.argv[1:] if argv is None else argv) if not w.startswith("-")]
+    # a core command does not import the other commands' modules (simulator, evaluation, batch: 0.1 s)
+    parser = build_parser(extras=not words or words[0] not in CORE_COMMANDS)
     ns = parser.parse_args(argv)
     if not getattr(ns, "func", None):
         parser.print_help()

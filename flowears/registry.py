@@ -8,7 +8,6 @@ import importlib.util
 import pkgutil
 import sys
 from functools import lru_cache
-from importlib import metadata
 from pathlib import Path
 
 from flowears.block import Block
@@ -41,6 +40,8 @@ def _tag(cls: type[Block], name: str) -> type[Block]:
 @lru_cache(maxsize=1)
 def library_blocks() -> dict[str, type[Block]]:
     """Every block of ``flowears.blocks`` (``{"dsp.Stft": Stft, ...}``) and of installed entry points."""
+    from importlib import metadata  # 20 ms: only when every block is listed
+
     import flowears.blocks as lib
 
     found: dict[str, type[Block]] = {}
@@ -67,6 +68,28 @@ def library_blocks() -> dict[str, type[Block]]:
         if _is_block_class(obj):
             found.setdefault(ep.name, _tag(obj, ep.name))
     return found
+
+
+def _library_block(type_name: str) -> type[Block] | None:
+    """The library block ``domain.Name`` alone, importing only its domain package and its own module.
+
+    The domain packages import their blocks' modules on first use (:func:`flowears.lazy.lazy_attributes`),
+    so a graph loads the modules it names and no others; ``None`` when the library has no such block (an
+    entry point, or a misspelling: :func:`library_blocks` then loads everything).
+    """
+    domain, _, attr = type_name.partition(".")
+    if not domain.isidentifier() or not attr.isidentifier() or domain.startswith("_"):
+        return None
+    if importlib.util.find_spec(f"flowears.blocks.{domain}") is None:
+        return None
+    try:
+        module = importlib.import_module(f"flowears.blocks.{domain}")
+    except Exception:  # reported by library_blocks, with the others
+        return None
+    if attr not in getattr(module, "__all__", ()):
+        return None
+    obj = getattr(module, attr, None)
+    return _tag(obj, type_name) if _is_block_class(obj) else None
 
 
 def _load_file(path: Path) -> object:
@@ -127,6 +150,9 @@ def resolve(type_name: str, base_dir: Path) -> type[Block]:
         if not _is_block_class(obj):
             raise UnknownBlockType(f"{type_name!r} is not a Block subclass")
         return _tag(obj, type_name)
+    found = _library_block(type_name)
+    if found is not None:
+        return found
     blocks = library_blocks()
     if type_name in blocks:
         return blocks[type_name]

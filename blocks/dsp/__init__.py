@@ -1,7 +1,19 @@
 """Signal-processing blocks: STFT and inverse STFT (whole, or in steps), gain, channel selection."""
 
-from flowears.blocks.dsp.basic import Gain, SelectChannels
-from flowears.blocks.dsp.granular import Fft, Ifft, OverlapAdd, Window
-from flowears.blocks.dsp.stft import Istft, SourceIstft, Stft
+from flowears.lazy import lazy_attributes
 
-__all__ = ["Stft", "Istft", "SourceIstft", "Window", "Fft", "Ifft", "OverlapAdd", "Gain", "SelectChannels"]
+# a block's module is imported when a graph names the block: a run imports only what its graph uses
+_WHERE = {
+    "Stft": "stft",
+    "Istft": "stft",
+    "SourceIstft": "stft",
+    "Window": "granular",
+    "Fft": "granular",
+    "Ifft": "granular",
+    "OverlapAdd": "granular",
+    "Gain": "basic",
+    "SelectChannels": "basic",
+}
+__getattr__ = lazy_attributes("flowears.blocks.dsp", _WHERE)
+
+__all__ = list(_WHERE)

@@ -12,7 +12,9 @@ Layout: frame-major arrays ``(T, M, ...)`` on edges; the forward functions work 
 from __future__ import annotations
 
 import numpy as np
-import scipy.fft
+
+# numpy.fft, not scipy.fft: the same pocketfft (the same bits, tests/blocks/dsp checks it) without the third
+# of a second scipy.fft takes to import
 
 CHUNK = 8   # frames per forward FFT call: the float64 work arrays (M x CHUNK x N) stay in the L2 cache
 
@@ -98,20 +100,19 @@ def rfft_frames(frames: np.ndarray, work: np.ndarray, window: np.ndarray | None 
             np.copyto(buf, frames[:, lo:hi])                    # float32 -> float64: exact
         else:
             np.multiply(frames[:, lo:hi], window, out=buf, dtype=np.float32)
-        np.copyto(spectra[:, lo:hi], scipy.fft.rfft(buf, axis=-1), casting="same_kind")
+        np.copyto(spectra[:, lo:hi], np.fft.rfft(buf, axis=-1), casting="same_kind")
     return spectra
 
 
 def irfft_frames(spectra: np.ndarray, n: int) -> np.ndarray:
     """Inverse FFT of one-sided spectra: ``(..., K)`` to ``(..., N)`` float32.
 
-    complex64 is transformed in single precision (``numpy.fft.irfft`` gives the same values for
-    complex64), and each row's values do not depend on the other rows of the call; other dtypes go
-    through ``numpy.fft.irfft`` in double and are rounded to float32.
+    complex64 is transformed in single precision, and each row's values do not depend on the other rows
+    of the call; other dtypes are transformed in double and rounded to float32.
     """
     if spectra.dtype != np.complex64:
         return np.fft.irfft(spectra, n=n, axis=-1).astype(np.float32)
-    return scipy.fft.irfft(spectra, n=n, axis=-1)
+    return np.fft.irfft(spectra, n=n, axis=-1)
 
 
 def zero_spectrum_is_zero_frame(n: int, synthesis: np.ndarray | None = None) -> bool:
@@ -120,7 +121,7 @@ def zero_spectrum_is_zero_frame(n: int, synthesis: np.ndarray | None = None) -> 
     Only then may :func:`live_rows` skip the empty rows: adding +0.0 to a sum that starts from +0.0
     changes no bit.
     """
-    frame = scipy.fft.irfft(np.zeros((1, n // 2 + 1), np.complex64), n=n, axis=-1)[0]
+    frame = np.fft.irfft(np.zeros((1, n // 2 + 1), np.complex64), n=n, axis=-1)[0]
     if synthesis is not None:
         frame = frame * synthesis
     return not frame.view(np.uint32).any()

@@ -1,8 +1,17 @@
 """Input and output blocks: files, per-source WAVs, JSON lines (and sound cards)."""
 
-from flowears.blocks.io.audio_input import AudioInput
-from flowears.blocks.io.device import DeviceSink, DeviceSource
-from flowears.blocks.io.file_source import FileSource
-from flowears.blocks.io.sinks import JsonlSink, SourceWavs, WavSink
+from flowears.lazy import lazy_attributes
 
-__all__ = ["AudioInput", "FileSource", "WavSink", "SourceWavs", "JsonlSink", "DeviceSource", "DeviceSink"]
+# a block's module is imported when a graph names the block: a run imports only what its graph uses
+_WHERE = {
+    "AudioInput": "audio_input",
+    "FileSource": "file_source",
+    "WavSink": "sinks",
+    "SourceWavs": "sinks",
+    "JsonlSink": "sinks",
+    "DeviceSource": "device",
+    "DeviceSink": "device",
+}
+__getattr__ = lazy_attributes("flowears.blocks.io", _WHERE)
+
+__all__ = list(_WHERE)

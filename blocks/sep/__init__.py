@@ -1,8 +1,14 @@
 """Separation of the tracked sources: geometric source separation, MVDR/LCMV, delay-and-sum, and the post-filter."""
 
-from flowears.blocks.sep.delay_and_sum import DelayAndSum
-from flowears.blocks.sep.gss import Gss
-from flowears.blocks.sep.mvdr import Mvdr
-from flowears.blocks.sep.postfilter import PostFilter
+from flowears.lazy import lazy_attributes
 
-__all__ = ["Gss", "Mvdr", "DelayAndSum", "PostFilter"]
+# a block's module is imported when a graph names the block: a run imports only what its graph uses
+_WHERE = {
+    "Gss": "gss",
+    "Mvdr": "mvdr",
+    "DelayAndSum": "delay_and_sum",
+    "PostFilter": "postfilter",
+}
+__getattr__ = lazy_attributes("flowears.blocks.sep", _WHERE)
+
+__all__ = list(_WHERE)

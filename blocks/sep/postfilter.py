@@ -22,9 +22,9 @@ What differs from the C library (docs/blocks/separation.md gives the reasons):
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
-import scipy.special
-from scipy.ndimage import convolve1d
 
 from flowears.block import Block, RunContext, StreamMeta
 from flowears.blocks.sep.steering import check_stream, slot_runs
@@ -43,6 +43,21 @@ def hann_weights(length: int) -> np.ndarray:
     return (w / w.sum()).astype(np.float32)
 
 
+_DEFAULT_TABLE = Path(__file__).with_name("half_exp1.npy")  # (2, 2048) float32: f, df of HalfExp1()
+
+
+def half_exp1_table(u: np.ndarray) -> np.ndarray:
+    """``(2, n)`` float32: ``E1(exp(u)) / 2`` on the grid ``u`` (``(n,)``, ln of the argument) and its steps.
+
+    The last value is set to 0 (the end of the table) and the last step is 0.
+    """
+    import scipy.special
+
+    f = 0.5 * scipy.special.exp1(np.exp(u))
+    f[-1] = 0.0
+    return np.stack([f, np.append(np.diff(f), 0.0)]).astype(np.float32)
+
+
 class HalfExp1:
     """``E1(v) / 2`` for ``v >= 0`` by interpolation on a log grid built with ``scipy.special.exp1``.
 
@@ -54,10 +69,12 @@ class HalfExp1:
 
     def __init__(self, v_min: float = 1e-12, v_max: float = 40.0, points: int = 2048) -> None:
         u = np.linspace(np.log(v_min), np.log(v_max), points)
-        f = 0.5 * scipy.special.exp1(np.exp(u))
-        f[-1] = 0.0
-        self.f = f.astype(np.float32)
-        self.df = np.append(np.diff(f), 0.0).astype(np.float32)
+        if (v_min, v_max, points) == (1e-12, 40.0, 2048):
+            # the default table, as scipy builds it (tests/blocks/sep checks): scipy.special takes a
+            # fifth of a second to import, more than the post-filter's whole start
+            self.f, self.df = np.load(_DEFAULT_TABLE)
+        else:
+            self.f, self.df = half_exp1_table(u)
         self.u0, self.inv_du, self.last = np.float32(u[0]), np.float32(1 / (u[1] - u[0])), points - 1
         self.v_min = np.float32(v_min)
 
@@ -82,7 +99,30 @@ def smooth(x: np.ndarray, h: np.ndarray) -> np.ndarray:
         out[..., 0] += h[0] * x[..., 1]
         out[..., -1] += h[2] * x[..., -2]
         return out
-    return convolve1d(x, h, axis=-1, mode="mirror")
+    half = h.size // 2
+    if h.size % 2 == 0 or half >= x.shape[-1] or not np.array_equal(h, h[::-1]):
+        from scipy.ndimage import convolve1d
+
+        return convolve1d(x, h, axis=-1, mode="mirror")
+    return symmetric_average(x, h)
+
+
+def symmetric_average(x: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``scipy.ndimage.convolve1d(x, h, axis=-1, mode="mirror")`` for a symmetric ``h`` of odd length, same bits.
+
+    The same double-precision operations in ndimage's order (the centre tap, then each pair of
+    mirror-image taps from the outermost in), without importing scipy.ndimage (a sixth of a second) for
+    it.  ``h`` is shorter than twice the last axis of ``x``.
+    """
+    half, k = h.size // 2, x.shape[-1]
+    w = h.astype(np.float64)
+    xd = np.pad(x.astype(np.float64), [(0, 0)] * (x.ndim - 1) + [(half, half)], mode="reflect")
+    out = xd[..., half:half + k] * w[half]
+    for j in range(half, 0, -1):
+        pair = np.add(xd[..., half - j:half - j + k], xd[..., half + j:half + j + k])
+        pair *= w[half - j]
+        out += pair
+    return out.astype(np.float32)
 
 
 # Rows of the per-slot state array: MCRA (smoothed power, its minimum, the running minimum of the
