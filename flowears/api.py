@@ -19,8 +19,8 @@ from flowears.scheduler import RunOptions, RunResult, Scheduler
 
 
 def load(graph: str | Path, args: dict[str, Any] | None = None,
-         sets: dict[str, Any] | None = None) -> CheckedGraph:
-    """Load, expand and check a graph file.
+         sets: dict[str, Any] | None = None, set_pos: dict[str, Any] | None = None) -> CheckedGraph:
+    """Load, expand and check a graph file (``set_pos``: where some ``sets`` were written, an overlay file).
 
     Raises
     ------
@@ -29,7 +29,7 @@ def load(graph: str | Path, args: dict[str, Any] | None = None,
     """
     errors = Collector()
     try:
-        g = load_graph(graph, args, sets, errors)
+        g = load_graph(graph, args, sets, errors, set_pos)
     except GraphError:
         raise
     checked = check_graph(g, errors)
@@ -50,7 +50,8 @@ def check(graph: str | Path, args: dict[str, Any] | None = None,
 def run(graph: str | Path | CheckedGraph, args: dict[str, Any] | None = None,
         sets: dict[str, Any] | None = None, taps: list[str] | tuple[str, ...] = (), batch: int = 64,
         output_dir: str | Path = ".", progress: bool | None = False, tap_file: str | Path | None = None,
-        max_frames: int | None = None, stream: Any = None, processes: int | None = None) -> RunResult:
+        max_frames: int | None = None, stream: Any = None, processes: int | None = None, pace: bool = False,
+        observer: Any = None) -> RunResult:
     """Load, check and run a graph; return its :class:`~flowears.scheduler.RunResult` with the taps.
 
     Parameters
@@ -72,12 +73,17 @@ def run(graph: str | Path | CheckedGraph, args: dict[str, Any] | None = None,
     processes : int, optional
         Pipeline stages for file inputs, one process each (results do not depend on it); default one
         per core, at most 4.  Live runs use one unless it is given.
+    pace : bool
+        Read a file input no faster than real time.
+    observer : flowears.scheduler.RunObserver, optional
+        Told of every batch and asked for parameter changes between batches (the monitor); the run
+        then stays in one process.
     """
     checked = graph if isinstance(graph, CheckedGraph) else load(graph, args, sets)
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     options = RunOptions(batch=batch, taps=list(taps), output_dir=out, progress=progress, stream=stream,
-                         max_frames=max_frames, processes=processes)
+                         max_frames=max_frames, processes=processes, pace=pace, observer=observer)
     result = Scheduler(checked, options).run()
     if tap_file is not None:
         save_taps(result.taps, tap_file)

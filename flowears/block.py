@@ -10,7 +10,9 @@ after an error or Ctrl-C, so files are closed complete).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -205,21 +207,100 @@ class Block:
     def param_values(self) -> dict[str, Any]:
         return dict(self._param_values)
 
+    # ------------------------------------------------------------- live tuning
+    @classmethod
+    def tunable_params(cls) -> dict[str, Param]:
+        """The parameters declared ``tunable=True``: those :meth:`tune` may change while the graph runs."""
+        return {name: decl for name, decl in cls.params.items() if decl.tunable and not decl.ignored}
+
+    def check_tuning(self, changes: Mapping[str, Any]) -> dict[str, Any]:
+        """Convert and check a change of tunable parameters, without applying it.
+
+        The checks are a graph file's: each value against its declaration, then the parameter groups'
+        :meth:`~flowears.groups.Group.check` and :meth:`check_params` on the values as they would be.
+        The block itself is left untouched (the checks run on a shallow copy), so another thread may
+        call this while the block runs.
+
+        Parameters
+        ----------
+        changes : mapping of str to object
+            New values by parameter name, as a graph file would give them.
+
+        Returns
+        -------
+        dict
+            The converted values.
+
+        Raises
+        ------
+        ParamProblems
+            Every problem, ``(parameter, message)``, the messages ``flowears check`` would print.
+        """
+        from flowears.diagnostics import did_you_mean
+
+        problems: list[tuple[str, str]] = []
+        converted: dict[str, Any] = {}
+        for name, value in changes.items():
+            decl = self.params.get(name)
+            if decl is None:
+                hint = did_you_mean(name, self.params)
+                problems.append((name, "unknown parameter" + (f"; {hint}" if hint else "")))
+            elif not decl.tunable or decl.ignored:
+                problems.append((name, "is not tunable while running (give it with --set and run again)"))
+            else:
+                try:
+                    converted[name] = decl.convert(value, self._resolver)
+                except ParamError as exc:
+                    problems += [(name, m) for m in exc.problems]
+        if problems:
+            raise ParamProblems(problems)
+        probe = copy.copy(self)
+        probe._param_values = {**self._param_values, **converted}
+        probe._groups = {name: uses.build(probe._param_values) for name, uses in self.groups.items()}
+        problems = [p for group in probe._groups.values() for p in group.check()]
+        if not problems:
+            problems = list(probe.check_params())
+        if problems:
+            raise ParamProblems(problems)
+        return converted
+
+    def tune(self, changes: Mapping[str, Any]) -> dict[str, Any]:
+        """Change tunable parameters of a running block, all or none (the scheduler calls it between batches).
+
+        Checked as :meth:`check_tuning` does; then the values and groups are replaced and
+        :meth:`retuned` is told what changed.
+
+        Returns
+        -------
+        dict
+            The parameters whose value changed, with their new values.
+
+        Raises
+        ------
+        ParamProblems
+            Nothing was changed.
+        """
+        converted = self.check_tuning(changes)
+        changed = {k: v for k, v in converted.items() if self._param_values.get(k) != v}
+        if changed:
+            values = {**self._param_values, **changed}
+            self._groups = {name: uses.build(values) for name, uses in self.groups.items()}
+            self._param_values = values
+            if self.ctx is not None:  # before start there is nothing derived to update
+                self.retuned(changed)
+        return changed
+
+    def retuned(self, changed: dict[str, Any]) -> None:
+        """Tunable parameters changed between two batches (``changed``: name -> new value).
+
+        Blocks that read their parameters in :meth:`process` need nothing here; a block that derived
+        something from one in :meth:`start` (a table, a constant handed to its algorithm object)
+        updates it here, keeping its state (adaptive filters, noise estimates) as it is.
+        """
+
     def set_param(self, name: str, value: Any) -> None:
-        """Change a tunable parameter while running."""
-        decl = self.params.get(name)
-        if decl is None:
-            raise ParamProblems([(name, "unknown parameter")])
-        if not decl.tunable:
-            raise ParamProblems([(name, "is not tunable while running")])
-        values = {**self._param_values, name: decl.convert(value)}
-        if decl.group:
-            group = self.groups[decl.group].build(values)
-            problems = group.check()
-            if problems:
-                raise ParamProblems(problems)
-            self._groups[decl.group] = group
-        self._param_values = values
+        """Change one tunable parameter while running (:meth:`tune` with one value)."""
+        self.tune({name: value})
 
 
 class Source(Block):

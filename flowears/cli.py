@@ -31,7 +31,7 @@ tracking, separation...) wired together.
 
 # Subcommands that live with their domain; each module has register(subparsers).
 EXTRA_COMMANDS = ("flowears.sim.cli", "flowears.evaluate.cli", "flowears.plot.cli", "flowears.live_cli",
-                  "flowears.batch.cli")
+                  "flowears.batch.cli", "flowears.monitor.cli")
 
 
 def _pairs(items: list[str] | None, flag: str) -> dict[str, Any]:
@@ -51,6 +51,25 @@ def _add_graph_options(p: argparse.ArgumentParser) -> None:
                    help="set a graph argument (see the graph's args:), e.g. -a input=rec.wav")
     p.add_argument("--set", action="append", metavar="BLOCK.PARAM=VALUE", dest="sets",
                    help="override a block parameter, e.g. --set loc.count=2")
+
+
+def _add_overlay_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--overlay", metavar="FILE",
+                   help="apply an overlay file of parameter values (the monitor's 'save'); --set wins over it")
+
+
+def _graph_sets(ns: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The ``block.param`` overrides of ``--overlay`` and ``--set``, and where the overlay's are written."""
+    sets: dict[str, Any] = {}
+    positions: dict[str, Any] = {}
+    if getattr(ns, "overlay", None):
+        from flowears.monitor.overlay import read_overlay
+
+        sets, positions = read_overlay(ns.overlay)
+    given = _pairs(ns.sets, "--set")
+    for key in given:
+        positions.pop(key, None)
+    return {**sets, **given}, positions
 
 
 @dataclass
@@ -83,7 +102,9 @@ class RunOutcome:
 def execute_run(graph: str, args: dict[str, Any], sets: dict[str, Any], outdir: Path, *, overwrite: bool = False,
                 taps: list[str] | tuple[str, ...] = (), tap_file: str | Path | None = None, batch: int = 64,
                 processes: int | None = None, seconds: float | None = None, progress: bool | None = False,
-                log: Callable[[str], None] | None = None, contained: bool = False) -> RunOutcome:
+                log: Callable[[str], None] | None = None, contained: bool = False,
+                set_pos: dict[str, Any] | None = None, monitor: tuple[str, int] | None = None,
+                pace: bool = False, overlay: str | None = None) -> RunOutcome:
     """Load a graph and run it into the run folder ``outdir`` with its ``run.json``: ``flowears run``'s work.
 
     The run-folder rules (:mod:`flowears.outputs`) are checked before anything is written.
@@ -108,6 +129,15 @@ def execute_run(graph: str, args: dict[str, Any], sets: dict[str, Any], outdir: 
         Told that the run starts (after ``run.json`` is written).
     contained : bool
         Refuse outputs outside ``outdir`` (``flowears batch``: runs must not share a file).
+    set_pos : dict, optional
+        Where some ``sets`` were written (an overlay file), for messages.
+    monitor : (str, int), optional
+        Serve the monitor page on this host and port while running (:mod:`flowears.monitor`); its
+        address is printed (always, even when ``log`` is None).  The run then stays in one process.
+    pace : bool
+        Read a file input no faster than real time.
+    overlay : str, optional
+        The overlay file ``sets`` came from, recorded in ``run.json``.
 
     Raises
     ------
@@ -121,7 +151,7 @@ def execute_run(graph: str, args: dict[str, Any], sets: dict[str, Any], outdir: 
     from flowears.runinfo import RunRecord
     from flowears.scheduler import RunError
 
-    checked = api.load(graph, args, sets)
+    checked = api.load(graph, args, sets, set_pos)
     tap_file = Path(tap_file) if tap_file else (outdir / "taps.npz" if taps else None)
     outputs = planned_outputs(checked, outdir)
     if tap_file is not None:
@@ -139,18 +169,32 @@ def execute_run(graph: str, args: dict[str, Any], sets: dict[str, Any], outdir: 
         meta = next(iter(src.values())).meta
         max_frames = max(1, int(seconds * meta.sample_rate / meta.hop))
     record = RunRecord(outdir, graph, args, sets, checked)
+    if overlay:
+        record.info["overlay"] = str(overlay)
     record.started()
+    hub = server = None
+    if monitor is not None:
+        from flowears.monitor.run import start_monitor
+
+        hub, server = start_monitor(checked, graph, sets, record, *monitor)
     if log is not None:
         log(f"flowears: running {graph}; outputs in {outdir}/")
+    status = "failed"
     try:
         result = api.run(checked, taps=taps, batch=batch, output_dir=outdir, progress=progress,
-                         tap_file=tap_file, max_frames=max_frames, processes=processes)
+                         tap_file=tap_file, max_frames=max_frames, processes=processes, pace=pace, observer=hub)
+        status = "interrupted" if result.interrupted else "complete"
     except RunError as exc:
         record.failed(str(exc))
         return RunOutcome("failed", 1, str(exc), None, checked, tap_file)
     except BaseException as exc:
         record.failed(f"{type(exc).__name__}: {exc}")
         raise
+    finally:
+        if server is not None:
+            from flowears.monitor.run import stop_monitor
+
+            stop_monitor(hub, server, status)
     record.finished(result)
     if result.interrupted:
         return RunOutcome("interrupted", 128 + int(result.stop_signal), None, result, checked, tap_file)
@@ -167,17 +211,26 @@ def cmd_run(ns: argparse.Namespace) -> int:
     if ns.seconds is not None and not ns.seconds > 0:  # before anything is read or written
         return _usage(f"--seconds {ns.seconds:g}: give a duration above 0 seconds, or leave it out to run "
                       f"the whole input")
-    args, sets = _pairs(ns.arg, "-a"), _pairs(ns.sets, "--set")
+    if ns.monitor is not None and ns.processes is not None and ns.processes > 1:
+        return _usage(f"--monitor runs the graph in one process (the page tunes and reads its blocks there); "
+                      f"leave out --processes {ns.processes}")
+    args = _pairs(ns.arg, "-a")
+    sets, set_pos = _graph_sets(ns)
     if ns.record:
         sets.update(_record_sets(ns.graph, args, sets, ns.record))
     outdir = Path(ns.outdir) if ns.outdir else Path("out") / Path(ns.graph).stem
     try:
         outcome = execute_run(ns.graph, args, sets, outdir, overwrite=ns.overwrite, taps=ns.tap or [],
                               tap_file=ns.tap_file, batch=ns.batch, processes=ns.processes, seconds=ns.seconds,
-                              progress=None if not ns.quiet else False, log=None if ns.quiet else _say)
+                              progress=None if not ns.quiet else False, log=None if ns.quiet else _say,
+                              set_pos=set_pos, monitor=ns.monitor, pace=ns.pace, overlay=ns.overlay)
     except OutputError as exc:
         print(f"flowears: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:   # the monitor's address cannot be used
+        if ns.monitor is None:
+            raise
+        return _usage(f"--monitor {ns.monitor[0]}:{ns.monitor[1]}: {exc.strerror or exc}")
     if outcome.status == "failed":
         print(f"flowears: error: {outcome.error}", file=sys.stderr)
         return 1
@@ -219,7 +272,8 @@ def cmd_check(ns: argparse.Namespace) -> int:
     from flowears.diagnostics import Collector
     from flowears.outputs import check_outputs
 
-    checked = api.load(ns.graph, _pairs(ns.arg, "-a"), _pairs(ns.sets, "--set"))
+    sets, set_pos = _graph_sets(ns)
+    checked = api.load(ns.graph, _pairs(ns.arg, "-a"), sets, set_pos)
     errors = Collector()
     check_outputs(checked, Path(ns.outdir) if ns.outdir else Path("out") / Path(ns.graph).stem, errors)
     errors.raise_if_any()
@@ -257,7 +311,8 @@ def cmd_draw(ns: argparse.Namespace) -> int:
     from flowears import api
     from flowears.draw import draw
 
-    checked = api.load(ns.graph, _pairs(ns.arg, "-a"), _pairs(ns.sets, "--set"))
+    sets, set_pos = _graph_sets(ns)
+    checked = api.load(ns.graph, _pairs(ns.arg, "-a"), sets, set_pos)
     out = Path(ns.output or Path(ns.graph).with_suffix(".svg").name)
     draw(checked, out)
     print(f"wrote {out}")
@@ -320,7 +375,13 @@ def build_parser(extras: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--profile", action="store_true", help="print time per block and the real-time factor")
     p.add_argument("--seconds", type=float, help="stop after this many seconds of input")
     p.add_argument("--record", metavar="FILE", help="save the raw sound-card input to FILE while running")
+    p.add_argument("--monitor", metavar="[HOST:]PORT", type=_host_port,
+                   help="serve the live monitor page on PORT (HOST 127.0.0.1 unless given; 0: any free port) "
+                        "and print its address with the access token; the graph then runs in one process")
+    p.add_argument("--pace", action="store_true",
+                   help="read a file input at real-time speed (demos, watching a recording in the monitor)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary")
+    _add_overlay_option(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("check", help="check a graph without running it",
@@ -329,6 +390,7 @@ def build_parser(extras: bool = True) -> argparse.ArgumentParser:
     _add_graph_options(p)
     p.add_argument("-o", "--outdir", help="the output folder the run would use (default: out/<graph name>)")
     p.add_argument("-v", "--verbose", action="store_true", help="print every port's resolved type")
+    _add_overlay_option(p)
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("blocks", help="list block types, or show one",
@@ -339,6 +401,7 @@ def build_parser(extras: bool = True) -> argparse.ArgumentParser:
     p = sub.add_parser("draw", help="draw a graph as SVG or PNG")
     _add_graph_options(p)
     p.add_argument("-o", "--output", help="output file, .svg or .png (default: <graph>.svg)")
+    _add_overlay_option(p)
     p.set_defaults(func=cmd_draw)
 
     p = sub.add_parser("schema", help="print the JSON Schema of graph files (for editor completion)")
@@ -379,6 +442,19 @@ def whole_number(least: int):
 
 
 _positive_int = whole_number(1)
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    """``--monitor [HOST:]PORT``: ``8080``, ``0.0.0.0:8080``, ``[::1]:8080``."""
+    host, sep, port = text.rpartition(":")
+    host = host.strip("[]") if sep else "127.0.0.1"
+    try:
+        number = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"needs [HOST:]PORT, e.g. 8080 or 0.0.0.0:8080; got {text!r}") from None
+    if not 0 <= number <= 65535 or not host:
+        raise argparse.ArgumentTypeError(f"needs [HOST:]PORT with a port from 0 to 65535; got {text!r}")
+    return host, number
 
 
 class SignalExit(KeyboardInterrupt):

@@ -408,7 +408,7 @@ def _display(path: Path) -> str:
 
 
 def load_graph(file: str | Path, args: dict[str, Any] | None = None, sets: dict[str, Any] | None = None,
-               errors: Collector | None = None) -> Graph:
+               errors: Collector | None = None, set_pos: dict[str, Pos] | None = None) -> Graph:
     """Read a graph file, substitute arguments, expand subgraphs and apply ``--set`` overrides.
 
     Parameters
@@ -420,6 +420,9 @@ def load_graph(file: str | Path, args: dict[str, Any] | None = None, sets: dict[
     sets : dict, optional
         Parameter overrides keyed ``"block.param"`` (``--set``); block ids may be namespaced
         (``front.stft.frame``).
+    set_pos : dict of str to Pos, optional
+        Where some of ``sets`` were written (an overlay file, :mod:`flowears.monitor.overlay`); the others
+        come from the command line.
 
     Raises
     ------
@@ -436,16 +439,18 @@ def load_graph(file: str | Path, args: dict[str, Any] | None = None, sets: dict[
         errors.raise_if_any()
         raise GraphError(errors.items)
     for key, value in (sets or {}).items():
+        where = (set_pos or {}).get(key, cli)
+        said = "--set " if where is cli else ""
         node_id, _, param = key.rpartition(".")
         if not node_id or not param:
-            errors.error(f"--set {key}: write --set block.param=value", cli)
+            errors.error(f"{said}{key}: write {said or ''}block.param{'=' if said else ': '}value", where)
             continue
         node = graph.nodes.get(node_id)
         if node is None:
-            errors.error(f"--set {key}: no block {node_id!r}", cli, did_you_mean(node_id, graph.nodes))
+            errors.error(f"{said}{key}: no block {node_id!r}", where, did_you_mean(node_id, graph.nodes))
             continue
         node.params[param] = value
-        node.param_pos[param] = cli
+        node.param_pos[param] = where
     if own:
         errors.raise_if_any()
     return graph

@@ -64,7 +64,9 @@ class Param:
     doc : str
         One-line description.
     tunable : bool
-        Whether the value may change while the graph runs.
+        Whether the value may change while the graph runs (:meth:`flowears.block.Block.tune`, the
+        monitor's live tuning): checked as in a graph file, applied between two batches.  Not for a
+        parameter that sets a size (``bind``) or names an output: those are fixed once the graph checks.
     bind : str, optional
         Name of a size symbol this parameter sets (e.g. ``"Q"``).
     nullable : bool
@@ -128,6 +130,8 @@ class Param:
             raise TypeError("length= and names= are for list parameters")
         if self.fields is not None and self.container is not dict:
             raise TypeError("fields= is for dict parameters")
+        if self.tunable and (self.bind or self.output):
+            raise TypeError("a parameter that sets a size (bind=) or names an output cannot be tunable=True")
         self._fields: dict[str, Param] | None = None
 
     def __set_name__(self, owner: type, name: str) -> None:

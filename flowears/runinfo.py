@@ -3,7 +3,8 @@
 The file is strict JSON (no ``NaN`` or ``Infinity``: a value that is not finite is ``null``) and is
 replaced atomically, so a reader never sees half of it.  ``status`` is ``"running"`` from the start (a
 folder whose run was killed still says what ran there), then ``"complete"``, ``"interrupted"`` (with the
-signal) or ``"failed"`` (with the error).
+signal) or ``"failed"`` (with the error).  A parameter changed while the graph ran (the monitor's live
+tuning) is appended to ``tuning`` with the frame it took effect at, and the file rewritten then.
 """
 
 from __future__ import annotations
@@ -89,12 +90,20 @@ class RunRecord:
             "sample_rate": meta.sample_rate, "hop": meta.hop,
             "frame_length": stft[0].frame_length if stft else None,
         }
+        if meta.array is not None:  # for the monitor's sphere when it replays the run
+            self.info["array"] = {"name": meta.array.name, "positions": meta.array.positions.tolist()}
         warnings = [w for b in checked.sources for w in _source_warnings(checked.blocks[b])]
         if warnings:
             self.info["warnings"] = warnings
 
     def started(self) -> None:
         """Write the record of a run that has begun."""
+        write_json_atomic(self.path, self.info)
+
+    def tuned(self, entry: dict[str, Any]) -> None:
+        """Record a parameter changed while running (``{frame, t, block, param, value, previous}``): the
+        ``tuning`` list grows and the file is rewritten at once, so a killed run keeps it too."""
+        self.info.setdefault("tuning", []).append(dict(entry))
         write_json_atomic(self.path, self.info)
 
     def failed(self, error: str) -> None:

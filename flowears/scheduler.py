@@ -24,17 +24,18 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from flowears.block import BlockError, Clock, RunContext, Source
+from flowears.block import BlockError, Clock, ParamProblems, RunContext, Source
 from flowears.check import CheckedGraph
 from flowears.diagnostics import did_you_mean
 from flowears.progress import LiveMonitor, Progress
 from flowears.stages import BatchHeader, CorePinning, StagePlan, StageProcess, fork_available, plan_stages, send
 
 LIVE_CATCH_UP = 16  # hops a live source may hand over at once when processing fell behind
+PACED_BATCH = 0.05  # seconds of audio per batch of a --pace run: the page follows in steps this small
 STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
 
 
@@ -119,8 +120,45 @@ class RunResult:
 
 
 @dataclass
+class Retune:
+    """A change of tunable parameters of one block, asked for while the graph runs.
+
+    The scheduler applies it between two batches (:meth:`flowears.block.Block.tune`) and fills in
+    ``frame`` (the first frame processed with the new values) and ``applied`` or ``error``.
+    """
+
+    block: str
+    changes: dict[str, Any]
+    frame: int | None = None
+    applied: dict[str, Any] | None = None
+    previous: dict[str, Any] | None = None
+    error: str | None = None
+
+
+class RunObserver(Protocol):
+    """What the scheduler asks of a watcher of the run (the browser monitor, :mod:`flowears.monitor`).
+
+    Every call is made on the run's own thread, between batches; an observer hands work to other
+    threads itself.  An observer makes the run stay in one process: the blocks it tunes and the
+    outputs it reads are then all in this one.
+    """
+
+    def run_started(self, scheduler: Scheduler) -> None:
+        """The blocks started; the first batch is next."""
+
+    def take_tuning(self) -> list[Retune]:
+        """Changes to apply before the next batch (usually none: this is called before every batch)."""
+
+    def tuned(self, retune: Retune) -> None:
+        """A change was applied (``retune.applied``) or refused (``retune.error``)."""
+
+    def batch_done(self, frame: int, n: int, outputs: dict[str, dict[str, np.ndarray]]) -> None:
+        """Every block processed frames ``frame .. frame + n - 1``; ``outputs[block][port]`` are ``(n, ...)``."""
+
+
+@dataclass
 class RunOptions:
-    """How to run: batch size, taps, output folder, progress and live reports."""
+    """How to run: batch size, taps, output folder, progress and live reports, pacing and an observer."""
 
     batch: int = 64
     taps: list[str] = field(default_factory=list)
@@ -130,6 +168,8 @@ class RunOptions:
     live_report_every: float = 2.0
     max_frames: int | None = None
     processes: int | None = None  # pipeline stages for file runs; None: one per core, at most 4
+    pace: bool = False  # read a file no faster than real time (demos, watching a recording)
+    observer: RunObserver | None = None  # the monitor: tuning between batches, the outputs of each batch
 
 
 class Scheduler:
@@ -163,6 +203,8 @@ class Scheduler:
         # graph before the next is read. In stages, a hop's latency is the same (plus the hand-over), and
         # the next hop is read while the later stages work, so a graph that is too slow for one core keeps up.
         self.processes = 1 if self.live and self.opt.processes is None else processes
+        if self.opt.observer is not None:
+            self.processes = 1   # tuning and the monitor's view reach every block in this process
         first = checked.out_specs[self.sources[0]]
         meta = next(iter(first.values())).meta
         self.hop = meta.hop or 1
@@ -247,6 +289,8 @@ class Scheduler:
         # Live: ask for up to LIVE_CATCH_UP hops; a source that keeps up returns one (lowest latency), one that
         # fell behind returns what has piled up, so the graph catches up at batch efficiency.
         batch = min(opt.batch, LIVE_CATCH_UP) if self.live else opt.batch
+        if opt.pace and not self.live and self.sample_rate:
+            batch = min(batch, max(1, round(PACED_BATCH * self.sample_rate / self.hop)))
         plan, single = self._plan()
         if single and opt.processes is not None and opt.processes > 1:
             print(f"flowears: running in one process: {single}", file=stream)
@@ -270,6 +314,9 @@ class Scheduler:
         t_start = t_setup
         self._drain = self.drain_frames
         self._frames_read = 0
+        self._live_report = monitor
+        self._t_start = t_start
+        self._batch_seconds = 0.0
         failure: BaseException | None = None
         try:
             if plan is not None:
@@ -286,8 +333,10 @@ class Scheduler:
             for b in local:
                 self._start_block(b, monitor or progress)
                 started.append(b)
-            t_start = time.perf_counter()
+            t_start = self._t_start = time.perf_counter()
             result.setup_seconds = t_start - t_setup
+            if opt.observer is not None:
+                opt.observer.run_started(self)
             if plan is not None:
                 with pinning:
                     self._loop_staged(batch, profile, tapped, progress, t_start, plan, first, stages, monitor)
@@ -397,19 +446,74 @@ class Scheduler:
     def _loop_sequential(self, batch: int, profile: dict, tapped: dict, progress: Progress,
                          monitor: LiveMonitor | None, t_start: float) -> None:
         """Every block in topological order on one batch, then the next batch (live runs, ``processes=1``)."""
+        observer = self.opt.observer
         for n, outputs, waited, t_ready in self._timed_batches(batch, profile):
+            if observer is not None:
+                self._retune(observer)
             for b in self.workers:
                 self._call(b, outputs, n, self.clock.frames, profile[b])
             for tap, (b, port) in self._taps.items():
                 tapped[tap].append(np.array(outputs[b][port]))
+            self._batch_seconds = time.perf_counter() - t_ready
+            if observer is not None:
+                observer.batch_done(self.clock.frames, n, outputs)
             self.clock.frames += n
             if monitor is not None and not self.clock.finished_input:
                 monitor.hop_done(n, time.perf_counter() - t_ready, waited, self._reporters())
             progress.update(self.clock.frames, time.perf_counter() - t_start)
 
+    def _retune(self, observer: RunObserver) -> None:
+        """Apply the observer's parameter changes at this frame boundary (each one all or nothing)."""
+        for retune in observer.take_tuning():
+            retune.frame = self.clock.frames
+            block = self.g.blocks.get(retune.block)
+            if block is None:
+                retune.error = f"no block {retune.block!r}. {did_you_mean(retune.block, self.g.blocks)}".strip()
+            else:
+                before = block.param_values()
+                try:
+                    retune.applied = block.tune(retune.changes)
+                    retune.previous = {k: before[k] for k in retune.applied}
+                except ParamProblems as exc:
+                    retune.error = str(exc)
+                except (BlockError, ValueError) as exc:  # the block could not take it: the run goes on
+                    retune.error = f"block {retune.block!r} ({block.type_name}) could not retune: {exc}"
+            observer.tuned(retune)
+
+    def run_state(self) -> dict[str, Any]:
+        """The run as the live report sees it: elapsed time, audio read, real-time factor, latency, overflows.
+
+        Call it on the run's thread (an observer's :meth:`RunObserver.batch_done`): it reads the live
+        report's running figures.
+        """
+        elapsed = time.perf_counter() - self._t_start
+        audio = self.clock.input_samples / self.sample_rate if self.sample_rate else 0.0
+        state: dict[str, Any] = {
+            "elapsed": elapsed, "audio_seconds": audio, "frames": self.clock.frames, "live": self.live,
+            "finished_input": self.clock.finished_input, "paced": bool(self.opt.pace and not self.live),
+            "real_time_factor": elapsed / audio if audio else None,
+            "latency_ms": self._batch_seconds * 1e3, "stages": self.processes,
+        }
+        report = self._live_report
+        if report is not None:
+            stats = report.stats(self._reporters())
+            sources = stats["sources"].values()
+            state.update(real_time_factor=stats["real_time_factor"], latency_ms=stats["latency_ms"],
+                         processing_ms_median=stats["processing_ms_median"],
+                         processing_ms_p99=stats["processing_ms_p99"], hops_over_budget=stats["hops_over_budget"],
+                         overflows=sum(int(v.get("overflows", 0)) for v in sources),
+                         underflows=sum(int(v.get("underflows", 0)) for v in sources),
+                         behind=stats["warnings"][-1] if stats["warnings_total"] else "")
+        return state
+
     def _timed_batches(self, batch: int, profile: dict) -> Iterator[tuple[int, dict, float, float]]:
         """Yield each batch read as ``(n, outputs, seconds waited for it, time it was ready)``, until the end."""
+        paced = self.opt.pace and not self.live and self.sample_rate
         while True:
+            if paced:  # never ahead of the audio's own clock
+                ahead = self._frames_read * self.hop / self.sample_rate - (time.perf_counter() - self._t_start)
+                if ahead > 0:
+                    time.sleep(ahead)
             t_wait = time.perf_counter()
             got = self._next_batch(batch, profile)
             t_ready = time.perf_counter()

@@ -49,7 +49,7 @@ class Detection(Group):
     """How many potential sources a frame reports and how likely each is a source (eq 6)."""
 
     count = Param(int, default=4, ge=1, le=16, bind="Q", doc="potential sources searched per frame (Q)")
-    e_t = Param(float, default=0.0015, gt=0,
+    e_t = Param(float, default=0.0015, gt=0, tunable=True,
                 doc="energy threshold of eq 6 on the normalised scale (ManyEars' 600 is 0.068; see the docs)")
-    probabilities = Param(list[float], default=list(DEFAULT_PROBABILITIES), ge=0, le=1,
+    probabilities = Param(list[float], default=list(DEFAULT_PROBABILITIES), ge=0, le=1, tunable=True,
                           doc="eq 6 probabilities of q = 1, 2, 3...; later ones 0.01")

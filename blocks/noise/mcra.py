@@ -251,8 +251,10 @@ class Mcra(Block):
     noise = Out(Power("M", "K"), doc="stationary noise power per bin, |X|^2 units")
     alpha_s = Param(float, default=0.95, gt=0, lt=1, doc="time smoothing of the power for minimum tracking")
     alpha_p = Param(float, default=0.2, ge=0, lt=1, doc="smoothing of the speech-presence indicator")
-    alpha_d = Param(float, default=0.95, gt=0, lt=1, doc="noise update rate per frame while speech is absent")
-    delta = Param(float, default=5.0, gt=1, doc="speech present where the smoothed power exceeds delta x minimum")
+    alpha_d = Param(float, default=0.95, gt=0, lt=1, tunable=True,
+                    doc="noise update rate per frame while speech is absent")
+    delta = Param(float, default=5.0, gt=1, tunable=True,
+                  doc="speech present where the smoothed power exceeds delta x minimum")
     window = Param(float, default=1.6, gt=0, unit="s",
                    doc="minimum-search window L as a time (1.6 s: ManyEars' 150 frames of 512 at 48 kHz)")
     window_frames = Param(int, default=None, ge=1, nullable=True,
@@ -273,6 +275,9 @@ class Mcra(Block):
         self._est = McraEstimator(shape, self.alpha_s, self.alpha_p, self.alpha_d,
                                   self.frames_per_window(ctx.meta), self.delta)
         self._power = np.empty((0,) + shape, np.float32)
+
+    def retuned(self, changed: dict) -> None:
+        self._est.alpha_d, self._est.delta = float(self.alpha_d), float(self.delta)
 
     def reset(self) -> None:
         self._est.reset()

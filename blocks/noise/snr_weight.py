@@ -126,9 +126,9 @@ class SnrWeight(Block):
     noise = In(Power("M", "K"), doc="stationary noise lambda_s (from noise.Mcra)")
     spectra = In(Spectra("M", "K"), doc="STFT frames")
     weights = Out(Weights("M", "K"), doc="zeta in [0, 1] per microphone and bin")
-    alpha_d = Param(float, default=0.1, gt=0, le=1, doc="adaptation rate of the a-priori SNR (eq 3)")
-    gamma = Param(float, default=0.3, ge=0, lt=1, doc="reverberation decay per frame (eq 2)")
-    delta = Param(float, default=1.0, gt=0, doc="level of reverberation (eq 2)")
+    alpha_d = Param(float, default=0.1, gt=0, le=1, tunable=True, doc="adaptation rate of the a-priori SNR (eq 3)")
+    gamma = Param(float, default=0.3, ge=0, lt=1, tunable=True, doc="reverberation decay per frame (eq 2)")
+    delta = Param(float, default=1.0, gt=0, tunable=True, doc="level of reverberation (eq 2)")
     posterior = Param(str, default="subtract", choices=("subtract", "paper"),
                       doc="eq 3's current term: |X|^2 minus noise and reverberation (C library), or |X|^2")
 
@@ -137,6 +137,9 @@ class SnrWeight(Block):
         self._w = SnrWeighting((ctx.sizes["M"], ctx.sizes["K"]), self.alpha_d, self.gamma, self.delta,
                                self.posterior)
         self._power = np.empty((0,) + self._w.shape, np.float32)
+
+    def retuned(self, changed: dict) -> None:
+        self._w.alpha_d, self._w.gamma, self._w.delta = float(self.alpha_d), float(self.gamma), float(self.delta)
 
     def reset(self) -> None:
         self._w.reset()

@@ -298,10 +298,10 @@ class Gss(Separator):
     cost = 3.7  # relative CPU per frame (flowears.stages): two sources; grows with the square of their number
 
 
-    mu = Param(float, default=0.05, gt=0, le=0.2,
+    mu = Param(float, default=0.05, gt=0, le=0.2, tunable=True,
                doc="normalised adaptation step per frame: the geometric error of well separated sources "
                    "shrinks by (1 - 2 mu) a frame (paper's mu=0.001 on its cube = 0.008)")
-    j1_weight = Param(float, default=1.0, ge=0, le=20,
+    j1_weight = Param(float, default=1.0, ge=0, le=20, tunable=True,
                       doc="weight of the decorrelation (J1) gradient relative to the geometric (J2) one "
                           "(paper on its cube: 1/64); the decorrelation step is 4 mu j1_weight <= 1.5 relative")
     regularization = Param(float, default=0.25, ge=0, le=10,
@@ -325,6 +325,11 @@ class Gss(Separator):
         self._gss = GeometricSourceSeparation(steering, ctx.sizes["S"], self.mu, self.j1_weight,
                                               self.regularization, self.init, meta.frame_length % 2 == 0,
                                               self.norm_smoothing)
+
+    def retuned(self, changed: dict) -> None:
+        # the step's constants are cached per source count: new ones from the next frame, the unmixing kept
+        self._gss.mu, self._gss.j1_weight = self.mu, self.j1_weight
+        self._gss._work.clear()
 
     def reset(self) -> None:
         self._gss.reset()

@@ -393,7 +393,7 @@ class PostFilter(Block):
     postfiltered = Out(SourceSpectra("S", "K"), doc="post-filtered spectra, slot order of the tracks")
     gain = Out(SourcePower("S", "K"), doc="the amplitude gain applied, <= 1 (0 for empty slots)")
 
-    eta = Param(float, default=0.1, ge=0, le=1,
+    eta = Param(float, default=0.1, ge=0, le=1, tunable=True,
                 doc="leakage of each other separated source, as a power ratio (ManyEars C: 0.3)")
     alpha_s = Param(float, default=0.7, ge=0, lt=1,
                     doc="smoothing of the other sources' powers for the leakage, per frame (ManyEars C: 0.3)")
@@ -413,8 +413,8 @@ class PostFilter(Block):
     theta_frame = Param(float, default=0.5, gt=0, doc="frame average of xi where its presence factor is 1/2")
     local_bins = Param(int, default=3, ge=1, le=63, doc="width of the local Hann average, bins")
     global_bins = Param(int, default=31, ge=1, le=255, doc="width of the global Hann average, bins")
-    q_max = Param(float, default=0.9, ge=0, lt=1, doc="maximum a-priori probability of speech absence")
-    g_min = Param(float, default=0.3, gt=0, le=1, doc="gain when speech is absent (ManyEars C: 0.1)")
+    q_max = Param(float, default=0.9, ge=0, lt=1, tunable=True, doc="maximum a-priori probability of speech absence")
+    g_min = Param(float, default=0.3, gt=0, le=1, tunable=True, doc="gain when speech is absent (ManyEars C: 0.1)")
     alpha_p_min = Param(float, default=0.5, ge=0, le=1,
                         doc="least weight of the new SNR in the decision-directed a-priori SNR (ManyEars C: 0.07)")
 
@@ -429,6 +429,11 @@ class PostFilter(Block):
                  "local_bins", "global_bins", "q_max", "g_min", "alpha_p_min")
         self._pf = MultiSourcePostFilter(ctx.sizes["S"], ctx.sizes["K"], meta.sample_rate / meta.hop,
                                          **{n: getattr(self, n) for n in names})
+
+    def retuned(self, changed: dict) -> None:
+        # the filter holds these as float32 constants (the odds and the log of the floor gain)
+        f32, pf = np.float32, self._pf
+        pf.eta, pf.odds_max, pf.log_gmin = f32(self.eta), f32(self.q_max / (1 - self.q_max)), f32(np.log(self.g_min))
 
     def reset(self) -> None:
         self._pf.reset()
