@@ -1,9 +1,14 @@
-"""Maps ``blocks/`` to the package ``flowears.blocks`` (no top-level ``blocks`` module)."""
+"""Maps ``blocks/`` to the package ``flowears.blocks`` (no top-level ``blocks`` module), and builds the one C
+kernel (the localizer's off-grid refinement, optional: without a compiler the numpy path runs)."""
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 packages = ["flowears"] + [f"flowears.{p}" for p in find_packages("flowears")]
 packages += ["flowears.blocks"] + [f"flowears.blocks.{p}" for p in find_packages("blocks")]
 package_dir = {"flowears": "flowears", "flowears.blocks": "blocks"}
 
-setup(packages=packages, package_dir=package_dir)
+# -ffp-contract=off: no fused multiply-adds, so the kernel rounds as numpy does (the same bits; tests compare)
+refine = Extension("flowears.blocks.loc._refine", ["blocks/loc/_refine.c"], optional=True,
+                   extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"])
+
+setup(packages=packages, package_dir=package_dir, ext_modules=[refine])

@@ -47,6 +47,7 @@ from flowears.block import BlockError, ParamProblems, RunContext, StreamMeta
 from flowears.blocks.geometry import NearField
 from flowears.params import Param
 
+from . import compiled
 from .base import Localizer
 from .checks import array_for_run
 from .grid import Hierarchy, dot3, hierarchy, icosphere, tangent_basis
@@ -55,6 +56,7 @@ from .planar import fold_to_side, planar_normal
 
 EPS = 1e-20
 LATER_PROBABILITY = 0.01  # q >= 4 (the reference library's value)
+GATHER_COLUMNS = 2048  # frames x bins up to which pair products are one gathered operation each
 MIN_LAGS = 64  # lags across the delay range at least: interpolation error stays small on small arrays
 
 
@@ -364,14 +366,24 @@ def cross_spectra(y: tuple[np.ndarray, np.ndarray], tables: SrpTables) -> np.nda
     # frames and bins flattened: long contiguous rows broadcast faster
     yr, yi = (v.reshape(m, -1) for v in y)
     cr, ci, mag = out.reshape(3, tables.pairs.shape[0], -1)
-    tmp = np.empty((m - 1, yr.shape[1]), dtype=np.float32)
-    for i, sl in pair_blocks(m):
-        ar, ai, br, bi = yr[i], yi[i], yr[i + 1:], yi[i + 1:]
-        tb = tmp[:br.shape[0]]
-        np.multiply(br, ar, out=cr[sl])
-        cr[sl] += np.multiply(bi, ai, out=tb)
-        np.multiply(br, ai, out=ci[sl])
-        ci[sl] -= np.multiply(bi, ar, out=tb)
+    if yr.shape[1] <= GATHER_COLUMNS:
+        # few frames: each operation once on gathered pairs (the same products, so the same bits)
+        first, second = tables.pairs[:, 0], tables.pairs[:, 1]
+        ar, ai, br, bi = yr[first], yi[first], yr[second], yi[second]
+        tmp = np.empty_like(ar)
+        np.multiply(br, ar, out=cr)
+        cr += np.multiply(bi, ai, out=tmp)
+        np.multiply(br, ai, out=ci)
+        ci -= np.multiply(bi, ar, out=tmp)
+    else:
+        tmp = np.empty((m - 1, yr.shape[1]), dtype=np.float32)
+        for i, sl in pair_blocks(m):
+            ar, ai, br, bi = yr[i], yi[i], yr[i + 1:], yi[i + 1:]
+            tb = tmp[:br.shape[0]]
+            np.multiply(br, ar, out=cr[sl])
+            cr[sl] += np.multiply(bi, ai, out=tb)
+            np.multiply(br, ai, out=ci[sl])
+            ci[sl] -= np.multiply(bi, ar, out=tb)
     np.multiply(cr, cr, out=mag)
     mag += ci * ci
     np.sqrt(mag, out=mag)
@@ -758,6 +770,12 @@ def _pair_frame_offsets(tables: SrpTables, t: int, lags: int) -> np.ndarray:
 
 
 def _refine(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_refine_numpy`, compiled where numba is installed (:mod:`.compiled`: the same bits, frame by frame)."""
+    got = compiled.refine(r, u, tables, steps)
+    return _refine_numpy(r, u, tables, steps) if got is None else got
+
+
+def _refine_numpy(r: np.ndarray, u: np.ndarray, tables: SrpTables, steps: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Newton's method on the sphere with a trust region, from the best grid point ``u`` (``(T, 3)``).
 
     A step goes to the maximum of the local quadratic model if the model is concave and its maximum
@@ -962,13 +980,23 @@ def remove_source(cross: np.ndarray, u: np.ndarray, energy: np.ndarray, tables: 
     s = np.empty_like(cr)                                               # sin(w tau_ij)
     c2, s2 = c.reshape(c.shape[0], -1), s.reshape(s.shape[0], -1)      # flat rows broadcast faster
     cm2, sm2 = cm.reshape(m_count, -1), sm.reshape(m_count, -1)
-    tmp = np.empty((m_count - 1, cm2.shape[1]), dtype=np.float32)
-    for i, sl in pair_blocks(m_count):
-        tb = tmp[:sl.stop - sl.start]
-        np.multiply(cm2[i + 1:], cm2[i], out=c2[sl])
-        c2[sl] += np.multiply(sm2[i + 1:], sm2[i], out=tb)
-        np.multiply(sm2[i + 1:], cm2[i], out=s2[sl])
-        s2[sl] -= np.multiply(cm2[i + 1:], sm2[i], out=tb)
+    if cm2.shape[1] <= GATHER_COLUMNS:
+        # few frames: each operation once on gathered pairs (the same products, so the same bits)
+        first, second = tables.pairs[:, 0], tables.pairs[:, 1]
+        ci_, si_, cj, sj = cm2[first], sm2[first], cm2[second], sm2[second]
+        tmp = np.empty_like(ci_)
+        np.multiply(cj, ci_, out=c2)
+        c2 += np.multiply(sj, si_, out=tmp)
+        np.multiply(sj, ci_, out=s2)
+        s2 -= np.multiply(cj, si_, out=tmp)
+    else:
+        tmp = np.empty((m_count - 1, cm2.shape[1]), dtype=np.float32)
+        for i, sl in pair_blocks(m_count):
+            tb = tmp[:sl.stop - sl.start]
+            np.multiply(cm2[i + 1:], cm2[i], out=c2[sl])
+            c2[sl] += np.multiply(sm2[i + 1:], sm2[i], out=tb)
+            np.multiply(sm2[i + 1:], cm2[i], out=s2[sl])
+            s2[sl] -= np.multiply(cm2[i + 1:], sm2[i], out=tb)
     prod = np.multiply(cr, c)
     prod -= ci * s
     steered = prod.mean(axis=0)                                         # (T, Kb)

@@ -1,0 +1,114 @@
+"""The off-grid refinement of :mod:`.srp_phat` in C (``_refine.c``), one frame at a time.
+
+At batch 1 (a live run) the numpy refinement is about 150 numpy calls on arrays of a few dozen values for
+each of the Q sources: 60 % of the localizer's time.  The C kernel is the same float64 operations in the
+same order (:func:`srp_phat._refine_numpy` and the functions it calls; numpy's pairwise sum over the pairs
+as :func:`srp_phat.pair_sum` reproduces it), built without fused multiply-adds, so both paths give the same
+bits (tests/blocks/loc compare them) and a frame's result never depends on the batch it came in.
+
+Why C and not numba: importing numba and loading its cached code costs about 1 CPU-second in every
+process, half of what ManyEars C spends on a whole 10 s recording; the C library loads in a millisecond.
+It is built by ``pip install -e .`` (setup.py; optional: without a compiler the numpy path runs, as it
+does with ``FLOWEARS_NATIVE=0`` in the environment).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import os
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+MAX_PAIRS = 128  # numpy sums more than 128 values by recursive halving, which the kernel does not reproduce
+
+_P = ctypes.c_void_p
+_I = ctypes.c_int64
+
+
+@lru_cache(maxsize=1)
+def library() -> Any | None:
+    """The kernel's ``flowears_refine`` (ctypes), or ``None`` when it is not built or ``FLOWEARS_NATIVE=0``."""
+    if os.environ.get("FLOWEARS_NATIVE", "1") == "0":
+        return None
+    spec = importlib.util.find_spec(f"{__package__}._refine")
+    if spec is None or not spec.origin:
+        return None
+    try:
+        lib = ctypes.CDLL(spec.origin)
+    except OSError:
+        return None
+    fn = lib.flowears_refine
+    fn.restype = ctypes.c_int
+    fn.argtypes = [_P, _I, _I, _I, _P, ctypes.c_int, _P, _P, _P, _I, _P, _P, _I, _P, _P]
+    return fn
+
+
+def available() -> bool:
+    """Whether the refinement runs compiled (:func:`refine` does not return None for up to 128 pairs)."""
+    return library() is not None
+
+
+def refine(r: np.ndarray, u: np.ndarray, tables: Any, steps: int = 3) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`srp_phat._refine_numpy` compiled: refined ``(T, 3)`` directions and ``(T,)`` float32 energies.
+
+    Parameters
+    ----------
+    r : numpy.ndarray
+        ``(T, P, L)`` float32 correlations.
+    u : numpy.ndarray
+        ``(T, 3)`` starting directions (unit vectors).
+    tables : SrpTables
+        The search's tables (lag grid, pairs, steering model, grid spacing).
+    steps : int
+        Newton steps.
+
+    Returns
+    -------
+    tuple of numpy.ndarray or None
+        ``None`` when the compiled path is not available (not built, ``FLOWEARS_NATIVE=0``, or more than
+        ``MAX_PAIRS`` microphone pairs): the caller then runs the numpy path.
+    """
+    fn = library()
+    p = tables.pairs.shape[0]
+    if fn is None or p > MAX_PAIRS:
+        return None
+    r = np.ascontiguousarray(r, dtype=np.float32)
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    t, _, lags = r.shape
+    out_u, out_e = np.empty((t, 3)), np.empty(t, dtype=np.float32)
+    if t == 0:
+        return out_u, out_e
+    near, cols, pairs, positions, centre, scalars = _static(tables)
+    status = fn(r.ctypes.data, t, p, lags, u.ctypes.data, near, cols, pairs, positions, tables.mics, centre,
+                scalars, int(steps), out_u.ctypes.data, out_e.ctypes.data)
+    if status != 0:
+        raise MemoryError("the refinement kernel could not allocate its scratch")
+    return out_u, out_e
+
+
+def _static(tables: Any) -> tuple:
+    """The kernel's arguments that depend on the tables only, computed once per tables (cached on them).
+
+    Near field or not, then the addresses of: ``(3, P)`` pair vectors, ``(P, 2)`` pairs, ``(M, 3)``
+    positions, ``(3,)`` centre, and the scalars lag0, step, 1 / step, 1 / step^2, step^2, distance and
+    grid spacing, computed in Python as the numpy path has them.  The arrays are kept with the addresses.
+    """
+    got = tables.__dict__.get("_native")
+    if got is None:
+        near = tables.distance is not None
+        step = float(tables.lag_step)
+        arrays = (np.ascontiguousarray(tables.pair_columns[:, :, 0], dtype=np.float64),
+                  np.ascontiguousarray(tables.pairs, dtype=np.int64),
+                  np.ascontiguousarray(tables.positions, dtype=np.float64),
+                  np.ascontiguousarray(tables.centre if tables.centre is not None else np.zeros(3), dtype=np.float64),
+                  np.array([tables.lag0, step, 1.0 / step, 1.0 / step ** 2, step ** 2,
+                            float(tables.distance) if near else 0.0, tables.grid.fine.spacing]))
+        got = (int(near), *(a.ctypes.data for a in arrays), arrays)
+        object.__setattr__(tables, "_native", got)
+    return got[:6]
+
+
+__all__ = ["refine", "available", "library", "MAX_PAIRS"]

@@ -1,0 +1,69 @@
+"""The C refinement (blocks/loc/_refine.c) gives the numpy path's bits, for plane waves and near-field steering."""
+
+import numpy as np
+import pytest
+from loc_planewave import TETRA4, plane_wave, random_directions, sensor_noise
+
+from flowears.arrays import MicArray
+from flowears.block import StreamMeta
+from flowears.blocks.geometry import NearField
+from flowears.blocks.loc import SrpPhat, compiled
+from flowears.blocks.loc import srp_phat as sp
+from flowears.blocks.loc.groups import Band, SearchGrid
+from flowears.testing import run_block
+
+pytestmark = pytest.mark.skipif(not compiled.available(), reason="the C kernel is not built (pip install -e .)")
+
+CASES = [("cube8", 48000, 1024, None), ("cube8", 48000, 1024, 1.6), ("manyears_robot8", 48000, 1024, 1.6),
+         ("tetra4", 16000, 512, None), ("tetra4", 16000, 512, 0.5)]
+
+
+def positions(name: str) -> np.ndarray:
+    return np.array(TETRA4) if name == "tetra4" else MicArray.from_param(name).positions
+
+
+def frames(pos: np.ndarray, fs: int, n: int, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    x = np.concatenate([plane_wave(pos, v, fs, n, 1, rng) for v in random_directions(count, rng)])
+    x = (x + sensor_noise(x.shape, 0, rng)).astype(np.complex64)
+    return x, rng.uniform(0, 1, x.shape).astype(np.float32)
+
+
+@pytest.mark.parametrize("name,fs,n,distance", CASES)
+def test_refinement_bits_equal_numpy(name: str, fs: int, n: int, distance: float | None) -> None:
+    pos = positions(name)
+    tables = sp.make_tables(pos, fs, n, Band(f_high=6000), SearchGrid(), NearField(source_distance=distance))
+    x, w = frames(pos, fs, n, 40, 1)
+    cross = sp.cross_spectra(sp.weighted_phat(x, w, tables.bins), tables)
+    r = sp.correlations(cross[0], cross[1], tables)
+    rng = np.random.default_rng(2)
+    starts = [tables.grid.fine.points[rng.integers(0, tables.grid.fine.size, r.shape[0])],  # anywhere
+              sp.search(r, tables, refine=False)[0]]                                          # at the peaks
+    for u0 in starts:
+        for steps in (0, 1, 3, 5):
+            want = sp._refine_numpy(r, u0, tables, steps)
+            got = compiled.refine(r, u0, tables, steps)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+            assert got[1].dtype == np.float32
+    empty = compiled.refine(r[:0], u0[:0], tables)
+    assert empty[0].shape == (0, 3) and empty[1].shape == (0,)
+
+
+def test_block_outputs_equal_with_and_without_the_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
+    arr = MicArray.from_param("cube8")
+    x, w = frames(arr.positions, 48000, 1024, 12, 5)
+    meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=arr)
+    block = {"count": 4, "source_distance": 1.6, "f_high": 6000, "reestimate": 1}
+    native = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=1)["potentials"]
+    monkeypatch.setattr(compiled, "refine", lambda *args, **kwargs: None)
+    plain = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=5)["potentials"]
+    np.testing.assert_array_equal(native, plain)
+
+
+def test_large_arrays_fall_back_to_numpy() -> None:
+    ring = np.stack([np.cos(np.arange(17) * 0.37), np.sin(np.arange(17) * 0.37), 0.05 * (np.arange(17) % 3)], 1)
+    tables = sp.make_tables(0.1 * ring, 16000, 512)
+    assert tables.pairs.shape[0] > compiled.MAX_PAIRS
+    r = np.zeros((1, tables.pairs.shape[0], tables.lags), np.float32)
+    assert compiled.refine(r, np.array([[1.0, 0.0, 0.0]]), tables) is None
