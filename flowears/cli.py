@@ -152,48 +152,50 @@ def execute_run(graph: str, args: dict[str, Any], sets: dict[str, Any], outdir: 
     from flowears.scheduler import RunError
 
     checked = api.load(graph, args, sets, set_pos)
-    tap_file = Path(tap_file) if tap_file else (outdir / "taps.npz" if taps else None)
-    outputs = planned_outputs(checked, outdir)
-    if tap_file is not None:
-        outputs.append(PlannedOutput("(run)", "--tap-file", Path(tap_file).resolve(), "file", None))
-    if contained:
-        folder = Path(os.path.abspath(outdir))
-        outside = [o.describe() for o in outputs if o.path != folder and folder not in o.path.parents]
-        if outside:
-            raise OutputError(f"{', '.join(outside)} would be written outside the run folder, by every run of "
-                              f"the batch; give the graph relative output paths")
-    prepare_run_folder(outdir, outputs, run_inputs(checked), overwrite=overwrite)
-    max_frames = None
-    if seconds is not None:
-        src = checked.out_specs[checked.sources[0]]
-        meta = next(iter(src.values())).meta
-        max_frames = max(1, int(seconds * meta.sample_rate / meta.hop))
-    record = RunRecord(outdir, graph, args, sets, checked)
-    if overlay:
-        record.info["overlay"] = str(overlay)
-    record.started()
     hub = server = None
-    if monitor is not None:
-        from flowears.monitor.run import start_monitor
+    if monitor is not None:   # before anything is written: an address in use leaves the folder as it was
+        from flowears.monitor.run import start_monitor, stop_monitor
 
-        hub, server = start_monitor(checked, graph, sets, record, *monitor)
-    if log is not None:
-        log(f"flowears: running {graph}; outputs in {outdir}/")
+        hub, server = start_monitor(checked, graph, sets, *monitor)
     status = "failed"
     try:
-        result = api.run(checked, taps=taps, batch=batch, output_dir=outdir, progress=progress,
-                         tap_file=tap_file, max_frames=max_frames, processes=processes, pace=pace, observer=hub)
-        status = "interrupted" if result.interrupted else "complete"
-    except RunError as exc:
-        record.failed(str(exc))
-        return RunOutcome("failed", 1, str(exc), None, checked, tap_file)
-    except BaseException as exc:
-        record.failed(f"{type(exc).__name__}: {exc}")
-        raise
+        tap_file = Path(tap_file) if tap_file else (outdir / "taps.npz" if taps else None)
+        outputs = planned_outputs(checked, outdir)
+        if tap_file is not None:
+            outputs.append(PlannedOutput("(run)", "--tap-file", Path(tap_file).resolve(), "file", None))
+        if contained:
+            folder = Path(os.path.abspath(outdir))
+            outside = [o.describe() for o in outputs if o.path != folder and folder not in o.path.parents]
+            if outside:
+                raise OutputError(f"{', '.join(outside)} would be written outside the run folder, by every run "
+                                  f"of the batch; give the graph relative output paths")
+        prepare_run_folder(outdir, outputs, run_inputs(checked), overwrite=overwrite)
+        max_frames = None
+        if seconds is not None:
+            src = checked.out_specs[checked.sources[0]]
+            meta = next(iter(src.values())).meta
+            max_frames = max(1, int(seconds * meta.sample_rate / meta.hop))
+        record = RunRecord(outdir, graph, args, sets, checked)
+        if overlay:
+            record.info["overlay"] = str(overlay)
+        record.started()
+        if hub is not None:
+            hub.on_tuned = record.tuned   # each applied change goes into run.json at once
+        if log is not None:
+            log(f"flowears: running {graph}; outputs in {outdir}/")
+        try:
+            result = api.run(checked, taps=taps, batch=batch, output_dir=outdir, progress=progress,
+                             tap_file=tap_file, max_frames=max_frames, processes=processes, pace=pace,
+                             observer=hub)
+            status = "interrupted" if result.interrupted else "complete"
+        except RunError as exc:
+            record.failed(str(exc))
+            return RunOutcome("failed", 1, str(exc), None, checked, tap_file)
+        except BaseException as exc:
+            record.failed(f"{type(exc).__name__}: {exc}")
+            raise
     finally:
         if server is not None:
-            from flowears.monitor.run import stop_monitor
-
             stop_monitor(hub, server, status)
     record.finished(result)
     if result.interrupted:

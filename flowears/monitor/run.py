@@ -13,8 +13,7 @@ from flowears.runinfo import input_of
 LINGER = 3 * UPDATE_PERIOD   # after the run, time for the pages to get the last frames and the final state
 
 
-def start_monitor(checked: Any, graph: str, sets: dict, record: Any, host: str,
-                  port: int) -> tuple[RunHub, MonitorServer]:
+def start_monitor(checked: Any, graph: str, sets: dict, host: str, port: int) -> tuple[RunHub, MonitorServer]:
     """Serve the page of this run; print ``monitor: URL`` (with the token) on standard error.
 
     Parameters
@@ -24,8 +23,6 @@ def start_monitor(checked: Any, graph: str, sets: dict, record: Any, host: str,
         The graph file as given.
     sets : dict
         The run's ``--set`` and overlay values (kept in the overlays the page saves).
-    record : flowears.runinfo.RunRecord
-        Where applied changes are logged (``run.json``'s ``tuning``).
     host, port : str, int
         Where to listen.
 
@@ -34,7 +31,7 @@ def start_monitor(checked: Any, graph: str, sets: dict, record: Any, host: str,
     OSError
         The address cannot be used.
     """
-    hub = RunHub(checked, graph, on_tuned=record.tuned, input_name=input_of(checked))
+    hub = RunHub(checked, graph, input_name=input_of(checked))   # the caller sets hub.on_tuned (run.json)
     server = MonitorServer(hub, host, port, sets=sets)
     url = server.start()
     print(f"monitor: {url}", file=sys.stderr, flush=True)

@@ -282,13 +282,14 @@ function renderParams() {
     $("load").disabled = true;
     return;
   }
-  let block = null;
+  let block = null, group = null;
   for (const p of state.info.tunables) {
-    if (p.block !== block) {
+    if (p.block !== block) {   // one box per block, kept whole in one column
       block = p.block;
-      const h = document.createElement("div");
-      h.className = "blockname"; h.textContent = `${p.block} (${p.type})`;
-      box.appendChild(h);
+      group = document.createElement("div");
+      group.className = "block";
+      group.innerHTML = `<div class="blockname">${p.block} (${p.type})</div>`;
+      box.appendChild(group);
     }
     const row = document.createElement("div");
     row.className = "param";
@@ -298,7 +299,7 @@ function renderParams() {
       `<span class="unit">${p.unit || ""}</span>`;
     const input = row.querySelector("input");
     input.addEventListener("change", () => tune(p, input));
-    box.appendChild(row);
+    group.appendChild(row);
   }
 }
 
@@ -348,6 +349,9 @@ function connect() {
     const msg = JSON.parse(event.data);
     if (msg.type !== "update") { if (msg.error) message(msg.error, false); return; }
     addFrames(msg.frames);
+    if (window.flowears.firstTrack === undefined && msg.state && msg.frames.some((f) => f[2].length)) {
+      window.flowears.firstTrack = msg.state.elapsed;   // the run's time when the page first had a track
+    }
     renderStatus(msg.state);
     logTuning(msg.tuning);
     for (const r of msg.refused) message(`refused at frame ${r.frame}: ${r.error}`, false);
@@ -402,7 +406,7 @@ async function main() {
   $("graph").textContent = state.info.graph;
   document.title = `flowears monitor \u2014 ${state.info.graph}`;
   plots = [makePlot($("azimuth"), "azimuth", [-180, 180]), makePlot($("elevation"), "elevation", [-90, 90])];
-  sphere = new Sphere($("sphere"));
+  sphere = window.flowears.sphere = new Sphere($("sphere"));
   sphere.onturn = redraw;
   if (state.info.array) sphere.setArray(state.info.array.positions);
   $("threshold").addEventListener("input", (e) => {

@@ -7,7 +7,7 @@ class Sphere {
   constructor(canvas) {
     this.canvas = canvas;
     this.ctx = canvas.getContext("2d");
-    this.yaw = -0.6;     // radians about z
+    this.yaw = -1.2;     // radians about z: x (the array's front) towards the viewer, y to the right
     this.pitch = 0.35;   // radians of tilt towards the viewer
     this.mics = [];
     this.drawn = { tracks: [], potentials: 0 };   // what the last draw showed (read by the tests)
