@@ -54,6 +54,16 @@ static double taps(const float *row, double x, int64_t lags, double v[4])
     return x - lo;
 }
 
+/* Catmull-Rom's coefficients c1, c2, c3 of lags v = (i - 1, i, i + 1, i + 2) (the numpy path writes some
+   products and sums with their operands the other way round: the same bits) */
+static void cubic(const double v[4], double c[3])
+{
+    double vm = v[0], v0 = v[1], v1 = v[2], v2 = v[3];
+    c[0] = (v1 - vm) * 0.5;
+    c[1] = ((vm - v0 * 2.5) + v1 * 2.0) - v2 * 0.5;
+    c[2] = (v0 - v1) * 1.5 + (v2 - vm) * 0.5;
+}
+
 typedef struct {
     const float *r;            /* (T, P, L) */
     int64_t pairs_n, lags;
@@ -80,12 +90,10 @@ static void plane_derivatives(const Ctx *c, const float *rt, const double *u, co
         double tau = (u[0] * dx + u[1] * dy) + u[2] * dz;
         double x = tau - c->lag0;
         x *= c->inv;
-        double v[4];
+        double v[4], k[3];
         double f = taps(rt + p * c->lags, x, c->lags, v);
-        double vm = v[0], v0 = v[1], v1 = v[2], v2 = v[3];
-        double c1 = (v1 - vm) * 0.5;
-        double c2 = ((vm - v0 * 2.5) + v1 * 2.0) - v2 * 0.5;
-        double c3 = (v0 - v1) * 1.5 + (v2 - vm) * 0.5;
+        cubic(v, k);
+        double v0 = v[1], c1 = k[0], c2 = k[1], c3 = k[2];
         double poly0 = ((f * 1.0) * c3 + c2) * f + c1;
         double poly1 = ((f * 3.0) * c3 + c2 * 2.0) * f + c1;
         double poly2 = (f * 6.0) * c3 + c2 * 2.0;
@@ -115,12 +123,10 @@ static double plane_energy(const Ctx *c, const float *rt, const double *u)
         double tau = (u[0] * c->cols[p] + u[1] * c->cols[np_ + p]) + u[2] * c->cols[2 * np_ + p];
         double x = tau - c->lag0;
         x *= c->inv;
-        double v[4];
+        double v[4], k[3];
         double f = taps(rt + p * c->lags, x, c->lags, v);
-        double vm = v[0], v0 = v[1], v1 = v[2], v2 = v[3];
-        double c1 = (v1 - vm) * 0.5;
-        double c2 = ((vm - v0 * 2.5) + v1 * 2.0) - v2 * 0.5;
-        double c3 = (v0 - v1) * 1.5 + (v2 - vm) * 0.5;
+        cubic(v, k);
+        double v0 = v[1], c1 = k[0], c2 = k[1], c3 = k[2];
         vals[p] = ((f * c3 + c2) * f + c1) * f + v0;
     }
     return pair_sum(vals, np_);
@@ -164,12 +170,10 @@ static void near_derivatives(const Ctx *c, const float *rt, const double *u, con
         double t1 = mic[mm + i] - mic[mm + j], t2 = mic[2 * mm + i] - mic[2 * mm + j];
         double t11 = mic[3 * mm + i] - mic[3 * mm + j], t12 = mic[4 * mm + i] - mic[4 * mm + j];
         double t22 = mic[5 * mm + i] - mic[5 * mm + j];
-        double v[4];
+        double v[4], k[3];
         double f = taps(rt + p * c->lags, (tau - c->lag0) / c->step, c->lags, v);
-        double vm = v[0], v0 = v[1], v1 = v[2], v2 = v[3];
-        double c1 = 0.5 * (v1 - vm);
-        double c2 = ((vm - 2.5 * v0) + 2.0 * v1) - 0.5 * v2;
-        double c3 = 0.5 * (v2 - vm) + 1.5 * (v0 - v1);
+        cubic(v, k);
+        double v0 = v[1], c1 = k[0], c2 = k[1], c3 = k[2];
         double d1 = (c1 + f * (2.0 * c2 + (3.0 * f) * c3)) / c->step;
         double d2 = (2.0 * c2 + (6.0 * f) * c3) / c->step2;
         t[p] = v0 + f * (c1 + f * (c2 + f * c3));
@@ -190,12 +194,10 @@ static double near_energy(const Ctx *c, const float *rt, const double *u)
     mic_geometry(c, u, u, u, 0);
     for (int64_t p = 0; p < np_; p++) {
         double tau = c->mic[c->pairs[2 * p]] - c->mic[c->pairs[2 * p + 1]];
-        double v[4];
+        double v[4], k[3];
         double f = taps(rt + p * c->lags, (tau - c->lag0) / c->step, c->lags, v);
-        double vm = v[0], v0 = v[1], v1 = v[2], v2 = v[3];
-        double c1 = 0.5 * (v1 - vm);
-        double c2 = ((vm - 2.5 * v0) + 2.0 * v1) - 0.5 * v2;
-        double c3 = 0.5 * (v2 - vm) + 1.5 * (v0 - v1);
+        cubic(v, k);
+        double v0 = v[1], c1 = k[0], c2 = k[1], c3 = k[2];
         vals[p] = v0 + f * (c1 + f * (c2 + f * c3));
     }
     return pair_sum(vals, np_);

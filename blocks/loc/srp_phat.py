@@ -347,6 +347,34 @@ def pair_blocks(m: int) -> list[tuple[int, slice]]:
     return out
 
 
+def pair_products(a: np.ndarray, b: np.ndarray, pairs: np.ndarray, same: np.ndarray, cross: np.ndarray) -> None:
+    """For each pair ``(i, j)``, ``same = a_j a_i + b_j b_i`` and ``cross = a_j b_i - b_j a_i``, in place.
+
+    ``a`` and ``b`` are ``(M, n)`` float32 rows per microphone, ``same`` and ``cross`` ``(P, n)``.  With
+    ``(a, b)`` the real and imaginary parts of the spectra they are the cross-spectra's; with the sines and
+    cosines of the microphones' phases, the cosines and sines of the pairs' phase differences.  Few columns:
+    each product is one gathered operation; many: one broadcast operation per first microphone on slices
+    (no gathered copies).  Both are the same products and sums, so the same bits.
+    """
+    m = a.shape[0]
+    if a.shape[1] <= GATHER_COLUMNS:
+        first, second = pairs[:, 0], pairs[:, 1]
+        ai, bi, aj, bj = a[first], b[first], a[second], b[second]
+        tmp = np.empty_like(ai)
+        np.multiply(aj, ai, out=same)
+        same += np.multiply(bj, bi, out=tmp)
+        np.multiply(aj, bi, out=cross)
+        cross -= np.multiply(bj, ai, out=tmp)
+        return
+    tmp = np.empty((m - 1, a.shape[1]), dtype=np.float32)
+    for i, sl in pair_blocks(m):
+        tb = tmp[:sl.stop - sl.start]
+        np.multiply(a[i + 1:], a[i], out=same[sl])
+        same[sl] += np.multiply(b[i + 1:], b[i], out=tb)
+        np.multiply(a[i + 1:], b[i], out=cross[sl])
+        cross[sl] -= np.multiply(b[i + 1:], a[i], out=tb)
+
+
 def cross_spectra(y: tuple[np.ndarray, np.ndarray], tables: SrpTables) -> np.ndarray:
     """Each pair's weighted cross-spectrum ``Y_i conj(Y_j)`` and its magnitude ``zeta_i zeta_j``.
 
@@ -366,24 +394,7 @@ def cross_spectra(y: tuple[np.ndarray, np.ndarray], tables: SrpTables) -> np.nda
     # frames and bins flattened: long contiguous rows broadcast faster
     yr, yi = (v.reshape(m, -1) for v in y)
     cr, ci, mag = out.reshape(3, tables.pairs.shape[0], -1)
-    if yr.shape[1] <= GATHER_COLUMNS:
-        # few frames: each operation once on gathered pairs (the same products, so the same bits)
-        first, second = tables.pairs[:, 0], tables.pairs[:, 1]
-        ar, ai, br, bi = yr[first], yi[first], yr[second], yi[second]
-        tmp = np.empty_like(ar)
-        np.multiply(br, ar, out=cr)
-        cr += np.multiply(bi, ai, out=tmp)
-        np.multiply(br, ai, out=ci)
-        ci -= np.multiply(bi, ar, out=tmp)
-    else:
-        tmp = np.empty((m - 1, yr.shape[1]), dtype=np.float32)
-        for i, sl in pair_blocks(m):
-            ar, ai, br, bi = yr[i], yi[i], yr[i + 1:], yi[i + 1:]
-            tb = tmp[:br.shape[0]]
-            np.multiply(br, ar, out=cr[sl])
-            cr[sl] += np.multiply(bi, ai, out=tb)
-            np.multiply(br, ai, out=ci[sl])
-            ci[sl] -= np.multiply(bi, ar, out=tb)
+    pair_products(yr, yi, tables.pairs, cr, ci)
     np.multiply(cr, cr, out=mag)
     mag += ci * ci
     np.sqrt(mag, out=mag)
@@ -980,23 +991,8 @@ def remove_source(cross: np.ndarray, u: np.ndarray, energy: np.ndarray, tables: 
     s = np.empty_like(cr)                                               # sin(w tau_ij)
     c2, s2 = c.reshape(c.shape[0], -1), s.reshape(s.shape[0], -1)      # flat rows broadcast faster
     cm2, sm2 = cm.reshape(m_count, -1), sm.reshape(m_count, -1)
-    if cm2.shape[1] <= GATHER_COLUMNS:
-        # few frames: each operation once on gathered pairs (the same products, so the same bits)
-        first, second = tables.pairs[:, 0], tables.pairs[:, 1]
-        ci_, si_, cj, sj = cm2[first], sm2[first], cm2[second], sm2[second]
-        tmp = np.empty_like(ci_)
-        np.multiply(cj, ci_, out=c2)
-        c2 += np.multiply(sj, si_, out=tmp)
-        np.multiply(sj, ci_, out=s2)
-        s2 -= np.multiply(cj, si_, out=tmp)
-    else:
-        tmp = np.empty((m_count - 1, cm2.shape[1]), dtype=np.float32)
-        for i, sl in pair_blocks(m_count):
-            tb = tmp[:sl.stop - sl.start]
-            np.multiply(cm2[i + 1:], cm2[i], out=c2[sl])
-            c2[sl] += np.multiply(sm2[i + 1:], sm2[i], out=tb)
-            np.multiply(sm2[i + 1:], cm2[i], out=s2[sl])
-            s2[sl] -= np.multiply(cm2[i + 1:], sm2[i], out=tb)
+    # c = cos_i cos_j + sin_i sin_j and s = sin_j cos_i - cos_j sin_i (sums in either order: the same bits)
+    pair_products(sm2, cm2, tables.pairs, c2, s2)
     prod = np.multiply(cr, c)
     prod -= ci * s
     steered = prod.mean(axis=0)                                         # (T, Kb)
