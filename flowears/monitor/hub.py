@@ -82,8 +82,12 @@ class RunHub:
     def frames_since(self, frame: int) -> tuple[int, list[tuple[int, np.ndarray | None, np.ndarray | None]]]:
         """The batches holding frames from ``frame`` on, and the frame count so far."""
         with self.lock:
-            out = [b for b in self.batches if b[0] + _length(b) > frame]
-            return self.frames_done, out
+            out = []
+            for b in reversed(self.batches):   # newest first: a page asks for the last 0.1 s, not the hour
+                if b[0] + _length(b) <= frame:
+                    break
+                out.append(b)
+            return self.frames_done, out[::-1]
 
     def current_values(self) -> dict[str, dict[str, Any]]:
         """Each tunable parameter's value as the block holds it now."""

@@ -52,8 +52,8 @@ def _need_browser() -> str:
 class Served:
     """A flowears process serving the monitor: its URL, output lines, and how to wait for it."""
 
-    def __init__(self, argv: list[str], cwd: Path) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "flowears.cli", *argv], cwd=cwd, text=True,
+    def __init__(self, argv: list[str], cwd: Path, env: dict | None = None) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "flowears.cli", *argv], cwd=cwd, text=True, env=env,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         self.lines: list[str] = []
         self.url = ""
