@@ -1,4 +1,4 @@
-/* The off-grid refinement of blocks/loc/srp_phat.py (_refine_numpy), one frame at a time, in C.
+/* The grid search and off-grid refinement of blocks/loc/srp_phat.py, one frame at a time, in C.
  *
  * Every value is the float64 operation of the numpy path, in the same order (the comments name the numpy
  * function each piece reproduces), so both give the same bits: built with -ffp-contract=off (no fused
@@ -279,6 +279,91 @@ int flowears_refine(const float *r, int64_t frames, int64_t pairs_n, int64_t lag
     }
     free(c.terms);
     free(c.mic);
+    return 0;
+}
+
+/* ---------------------------------------------------------------- the grid search (float32, as numpy) */
+
+/* numpy's pairwise sum of n <= 128 float32 values x[0], x[stride], ... (srp_phat.pair_sum) */
+static float pair_sum_f(const float *x, int64_t n, int64_t stride)
+{
+    if (n < 8) {
+        float s = x[0];
+        for (int64_t i = 1; i < n; i++) s += x[i * stride];
+        return s;
+    }
+    float a[8];
+    for (int k = 0; k < 8; k++) a[k] = x[k * stride];
+    int64_t m = n - n % 8;
+    for (int64_t i = 8; i < m; i += 8)
+        for (int k = 0; k < 8; k++) a[k] += x[(i + k) * stride];
+    float s = ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+    for (int64_t i = m; i < n; i++) s += x[i * stride];
+    return s;
+}
+
+/* the best fine point of cells order[k0:k1] of frame rt (srp_phat._best_of with cells): energies by linear
+   interpolation of the correlations, summed over pairs; the first maximum (numpy's argmax, NaN first) */
+static void best_of_cells(const float *rt, const int64_t *order, int64_t k0, int64_t k1, int64_t members_n,
+                          int64_t pairs_n, const int64_t *cell_index, const float *cell_frac, const int64_t *members,
+                          float *vals, int64_t *best_idx, float *best_e)
+{
+    int have = 0, nan_found = 0;
+    float best = 0.0f;
+    int64_t idx = -1;
+    for (int64_t k = k0; k < k1 && !nan_found; k++) {
+        int64_t cell = order[k];
+        for (int64_t m = 0; m < members_n; m++) {
+            const int64_t *ix = cell_index + (cell * members_n + m) * pairs_n;
+            const float *fr = cell_frac + (cell * members_n + m) * pairs_n;
+            for (int64_t p = 0; p < pairs_n; p++) {
+                float v0 = rt[ix[p]], v1 = rt[ix[p] + 1];
+                v1 -= v0;
+                v1 *= fr[p];
+                v1 += v0;
+                vals[p] = v1;
+            }
+            float e = pair_sum_f(vals, pairs_n, 1);
+            if (!have || e > best || (e != e)) {
+                best = e;
+                idx = members[cell * members_n + m];
+                have = 1;
+                if (e != e) { nan_found = 1; break; }
+            }
+        }
+    }
+    *best_idx = idx;
+    *best_e = best;
+}
+
+/* srp_phat.search's branch and bound over the cells in the order of their bounds, frame by frame: the index
+   of each frame's best fine point.  bound (T, Gc), order (T, cap): the cells by decreasing bound. */
+int flowears_fine_search(const float *r, int64_t frames, int64_t pairs_n, int64_t lags, const float *bound,
+                         int64_t cells, const int64_t *order, int64_t cap, int64_t candidates,
+                         const int64_t *cell_index, const float *cell_frac, const int64_t *members,
+                         int64_t members_n, int64_t *out_idx)
+{
+    float *vals = (float *)malloc(sizeof(float) * (size_t)pairs_n);
+    if (!vals) return -1;
+    for (int64_t t = 0; t < frames; t++) {
+        const float *rt = r + t * pairs_n * lags;
+        const int64_t *ord = order + t * cap;
+        int64_t k = candidates < cap ? candidates : cap;
+        int64_t idx;
+        float best;
+        best_of_cells(rt, ord, 0, k, members_n, pairs_n, cell_index, cell_frac, members, vals, &idx, &best);
+        while (k < cap) {
+            if (!(bound[t * cells + ord[k]] > best)) break;
+            int64_t k2 = k + candidates < cap ? k + candidates : cap;
+            int64_t i2;
+            float e2;
+            best_of_cells(rt, ord, k, k2, members_n, pairs_n, cell_index, cell_frac, members, vals, &i2, &e2);
+            if (e2 > best) { idx = i2; best = e2; }
+            k = k2;
+        }
+        out_idx[t] = idx;
+    }
+    free(vals);
     return 0;
 }
 

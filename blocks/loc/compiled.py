@@ -1,10 +1,14 @@
-"""The off-grid refinement of :mod:`.srp_phat` in C (``_refine.c``), one frame at a time.
+"""The grid search and off-grid refinement of :mod:`.srp_phat` in C (``_refine.c``), one frame at a time.
 
 At batch 1 (a live run) the numpy refinement is about 150 numpy calls on arrays of a few dozen values for
-each of the Q sources: 60 % of the localizer's time.  The C kernel is the same float64 operations in the
-same order (:func:`srp_phat._refine_numpy` and the functions it calls; numpy's pairwise sum over the pairs
-as :func:`srp_phat.pair_sum` reproduces it), built without fused multiply-adds, so both paths give the same
-bits (tests/blocks/loc compare them) and a frame's result never depends on the batch it came in.
+each of the Q sources (60 % of the localizer's time), and its branch and bound over the fine points a few
+dozen more.  The C kernels are the same operations in the same order (float64 for the refinement:
+:func:`srp_phat._refine_numpy` and the functions it calls; float32 for the branch and bound over the fine
+points: :func:`srp_phat._branch_and_bound`; numpy's pairwise sums over the pairs as
+:func:`srp_phat.pair_sum` reproduces them), built without fused multiply-adds, so both paths give the same
+bits (tests/blocks/loc compare them) and a frame's result never depends on the batch it came in.  The coarse
+bounds (numpy's frame-minor tables are faster than a frame-by-frame loop from 4 frames on) and the order in
+which the cells are visited (``argpartition`` and a stable ``argsort``, ties included) stay numpy's.
 
 Why C and not numba: importing numba and loading its cached code costs about 1 CPU-second in every
 process, half of what ManyEars C spends on a whole 10 s recording; the C library loads in a millisecond.
@@ -29,8 +33,8 @@ _I = ctypes.c_int64
 
 
 @lru_cache(maxsize=1)
-def library() -> Any | None:
-    """The kernel's ``flowears_refine`` (ctypes), or ``None`` when it is not built or ``FLOWEARS_NATIVE=0``."""
+def library() -> ctypes.CDLL | None:
+    """The kernels (ctypes), or ``None`` when they are not built or ``FLOWEARS_NATIVE=0``."""
     if os.environ.get("FLOWEARS_NATIVE", "1") == "0":
         return None
     spec = importlib.util.find_spec(f"{__package__}._refine")
@@ -40,10 +44,17 @@ def library() -> Any | None:
         lib = ctypes.CDLL(spec.origin)
     except OSError:
         return None
-    fn = lib.flowears_refine
-    fn.restype = ctypes.c_int
-    fn.argtypes = [_P, _I, _I, _I, _P, ctypes.c_int, _P, _P, _P, _I, _P, _P, _I, _P, _P]
-    return fn
+    for name, args in (("flowears_refine", [_P, _I, _I, _I, _P, ctypes.c_int, _P, _P, _P, _I, _P, _P, _I, _P, _P]),
+                       ("flowears_fine_search", [_P, _I, _I, _I, _P, _I, _P, _I, _I, _P, _P, _P, _I, _P])):
+        fn = getattr(lib, name)
+        fn.restype = ctypes.c_int
+        fn.argtypes = args
+    return lib
+
+
+def _check(status: int) -> None:
+    if status != 0:
+        raise MemoryError("a localization kernel could not allocate its scratch")
 
 
 def available() -> bool:
@@ -71,9 +82,9 @@ def refine(r: np.ndarray, u: np.ndarray, tables: Any, steps: int = 3) -> tuple[n
         ``None`` when the compiled path is not available (not built, ``FLOWEARS_NATIVE=0``, or more than
         ``MAX_PAIRS`` microphone pairs): the caller then runs the numpy path.
     """
-    fn = library()
+    lib = library()
     p = tables.pairs.shape[0]
-    if fn is None or p > MAX_PAIRS:
+    if lib is None or p > MAX_PAIRS:
         return None
     r = np.ascontiguousarray(r, dtype=np.float32)
     u = np.ascontiguousarray(u, dtype=np.float64)
@@ -82,11 +93,44 @@ def refine(r: np.ndarray, u: np.ndarray, tables: Any, steps: int = 3) -> tuple[n
     if t == 0:
         return out_u, out_e
     near, cols, pairs, positions, centre, scalars = _static(tables)
-    status = fn(r.ctypes.data, t, p, lags, u.ctypes.data, near, cols, pairs, positions, tables.mics, centre,
-                scalars, int(steps), out_u.ctypes.data, out_e.ctypes.data)
-    if status != 0:
-        raise MemoryError("the refinement kernel could not allocate its scratch")
+    _check(lib.flowears_refine(r.ctypes.data, t, p, lags, u.ctypes.data, near, cols, pairs, positions, tables.mics,
+                               centre, scalars, int(steps), out_u.ctypes.data, out_e.ctypes.data))
     return out_u, out_e
+
+
+def fine_search(r: np.ndarray, tables: Any, bound: np.ndarray, order: np.ndarray, candidates: int) -> np.ndarray | None:
+    """The branch and bound of :func:`srp_phat.search` compiled: ``(T,)`` indices of the best fine points.
+
+    ``bound`` ``(T, Gc)`` are the coarse cells' bounds, ``order`` ``(T, cap)`` the cells to visit by decreasing
+    bound.  ``None``: the numpy path.
+    """
+    lib = library()
+    p = tables.pairs.shape[0]
+    if lib is None or p > MAX_PAIRS:
+        return None
+    r = np.ascontiguousarray(r, dtype=np.float32)
+    bound = np.ascontiguousarray(bound, dtype=np.float32)
+    order = np.ascontiguousarray(order, dtype=np.int64)
+    t, _, lags = r.shape
+    index, frac, members = _search_static(tables)[:3]
+    out = np.empty(t, dtype=np.int64)
+    if t:
+        _check(lib.flowears_fine_search(r.ctypes.data, t, p, lags, bound.ctypes.data, bound.shape[1],
+                                        order.ctypes.data, order.shape[1], int(candidates), index, frac, members,
+                                        tables.grid.members.shape[1], out.ctypes.data))
+    return out
+
+
+def _search_static(tables: Any) -> tuple:
+    """Addresses of the search's tables, contiguous and of the kernel's types (cached on the tables): the cells'
+    members' lag indices and fractions, and the members."""
+    got = tables.__dict__.get("_native_search")
+    if got is None:
+        arrays = tuple(np.ascontiguousarray(x, dtype=dt) for x, dt in (
+            (tables.cell_index, np.int64), (tables.cell_frac, np.float32), (tables.grid.members, np.int64)))
+        got = (*(x.ctypes.data for x in arrays), arrays)
+        object.__setattr__(tables, "_native_search", got)
+    return got
 
 
 def _static(tables: Any) -> tuple:
@@ -111,4 +155,4 @@ def _static(tables: Any) -> tuple:
     return got[:6]
 
 
-__all__ = ["refine", "available", "library", "MAX_PAIRS"]
+__all__ = ["refine", "fine_search", "available", "library", "MAX_PAIRS"]

@@ -890,24 +890,35 @@ def search(r: np.ndarray, tables: SrpTables, candidates: int = 2, max_cells: int
             order = np.take_along_axis(order, rank, axis=1)
         else:
             order = np.argsort(-bound, axis=1, kind="stable")
-        k = min(candidates, cap)
-        idx, best = _best_of(r, tables, cells=order[:, :k])
-        rows_all = np.arange(t)
-        while k < cap:
-            rows = np.flatnonzero(bound[rows_all, order[:, k]] > best)
-            if rows.size == 0:
-                break
-            k2 = min(k + candidates, cap)
-            i2, e2 = _best_of(r, tables, frames=rows, cells=order[rows, k:k2])
-            win = e2 > best[rows]
-            idx[rows[win]] = i2[win]
-            best[rows[win]] = e2[win]
-            k = k2
+        idx = compiled.fine_search(r, tables, bound, order, candidates)
+        if idx is None:
+            idx = _branch_and_bound(r, tables, bound, order, candidates)
     u = fine.points[idx]
     if not refine:
         e = _sample_cubic(r, _lag_positions(u[:, None, :], tables))[:, 0]
         return u, e
     return _refine(r, u, tables)
+
+
+def _branch_and_bound(r: np.ndarray, tables: SrpTables, bound: np.ndarray, order: np.ndarray,
+                      candidates: int) -> np.ndarray:
+    """``(T,)`` the best fine point of each frame, visiting its cells in ``order`` (``(T, cap)``), ``candidates``
+    at a time, while the next cell's bound (``bound``, ``(T, Gc)``) exceeds the best energy found."""
+    t, cap = order.shape
+    k = min(candidates, cap)
+    idx, best = _best_of(r, tables, cells=order[:, :k])
+    rows_all = np.arange(t)
+    while k < cap:
+        rows = np.flatnonzero(bound[rows_all, order[:, k]] > best)
+        if rows.size == 0:
+            break
+        k2 = min(k + candidates, cap)
+        i2, e2 = _best_of(r, tables, frames=rows, cells=order[rows, k:k2])
+        win = e2 > best[rows]
+        idx[rows[win]] = i2[win]
+        best[rows[win]] = e2[win]
+        k = k2
+    return idx
 
 
 def project_out(y: tuple[np.ndarray, np.ndarray], u: np.ndarray,

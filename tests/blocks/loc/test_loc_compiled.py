@@ -1,4 +1,5 @@
-"""The C refinement (blocks/loc/_refine.c) gives the numpy path's bits, for plane waves and near-field steering."""
+"""The C kernels (blocks/loc/_refine.c) give the numpy path's bits: grid search and refinement, plane waves and
+near-field steering."""
 
 import numpy as np
 import pytest
@@ -50,13 +51,31 @@ def test_refinement_bits_equal_numpy(name: str, fs: int, n: int, distance: float
     assert empty[0].shape == (0, 3) and empty[1].shape == (0,)
 
 
+@pytest.mark.parametrize("name,fs,n,distance", CASES)
+@pytest.mark.parametrize("candidates,max_cells", [(2, 4), (1, 3), (3, 12), (2, 162)])
+def test_grid_search_bits_equal_numpy(name: str, fs: int, n: int, distance: float | None, candidates: int,
+                                      max_cells: int) -> None:
+    pos = positions(name)
+    tables = sp.make_tables(pos, fs, n, Band(f_high=6000), SearchGrid(), NearField(source_distance=distance))
+    x, w = frames(pos, fs, n, 30, 3)
+    x[3] = 0                                   # a silent frame: every bound ties
+    cross = sp.cross_spectra(sp.weighted_phat(x, w, tables.bins), tables)
+    r = sp.correlations(cross[0], cross[1], tables)
+    bound = sp._coarse_bounds(r, tables)
+    cap = min(max_cells, bound.shape[1])
+    order = np.argsort(-bound, axis=1, kind="stable")[:, :cap]
+    got = compiled.fine_search(r, tables, bound, order, candidates)
+    np.testing.assert_array_equal(got, sp._branch_and_bound(r, tables, bound, order, candidates))
+
+
 def test_block_outputs_equal_with_and_without_the_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
     arr = MicArray.from_param("cube8")
     x, w = frames(arr.positions, 48000, 1024, 12, 5)
     meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=arr)
     block = {"count": 4, "source_distance": 1.6, "f_high": 6000, "reestimate": 1}
     native = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=1)["potentials"]
-    monkeypatch.setattr(compiled, "refine", lambda *args, **kwargs: None)
+    for name in ("refine", "fine_search"):
+        monkeypatch.setattr(compiled, name, lambda *args, **kwargs: None)
     plain = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=5)["potentials"]
     np.testing.assert_array_equal(native, plain)
 
@@ -67,3 +86,4 @@ def test_large_arrays_fall_back_to_numpy() -> None:
     assert tables.pairs.shape[0] > compiled.MAX_PAIRS
     r = np.zeros((1, tables.pairs.shape[0], tables.lags), np.float32)
     assert compiled.refine(r, np.array([[1.0, 0.0, 0.0]]), tables) is None
+    assert compiled.fine_search(r, tables, np.zeros((1, 162), np.float32), np.zeros((1, 4), np.int64), 2) is None
