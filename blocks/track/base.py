@@ -16,7 +16,7 @@ from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import In, Out, Potentials, Tracks
 
-from .groups import Handover, Hypotheses, Lifecycle, Observability, Revival
+from .groups import Handover, Hypotheses, Lifecycle, Merge, Observability, Revival
 from .tracker import TrackerCore
 
 
@@ -30,6 +30,7 @@ class TrackerBlock(Block):
     hypotheses = Uses(Hypotheses)
     observability = Uses(Observability)
     revival = Uses(Revival)
+    merging = Uses(Merge)
     handover = Uses(Handover)
     update_interval = Param(float, default=None, nullable=True, gt=0, unit="s",
                             doc="Delta T between updates; default: hop / sample_rate of the stream")
@@ -63,7 +64,8 @@ class TrackerBlock(Block):
             lifecycle = lifecycle.replace(slots=slots)
         rng = ctx.rng() if self.seed is None else np.random.default_rng(self.seed)
         self._core = TrackerCore(self.make_bank(dt, rng), dt, lifecycle=lifecycle, hypotheses=self.hypotheses,
-                                 observability=self.observability, revival=self.revival, handover=self.handover)
+                                 observability=self.observability, revival=self.revival, merge=self.merging,
+                                 handover=self.handover)
 
     def process(self, potentials: np.ndarray) -> dict[str, np.ndarray]:
         return {"tracks": self._core.run(potentials)}

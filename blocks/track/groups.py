@@ -94,12 +94,29 @@ class Observability(Group):
 
 
 class Revival(Group):
-    """A deleted track that comes back, with its id, when its talker is heard again where it was."""
+    """A deleted track that comes back, with its id, when its talker is heard again where it may be by now.
 
-    revive_time = Param(float, default=0.0, ge=0, unit="s",
-                        doc="a deleted track can come back, with its id, for this long (0: never)")
-    revive_separation = Param(float, default=10.0, gt=0, le=90, unit="deg",
-                              doc="a new track this close to a deleted one revives it")
+    A confirmed track that is deleted keeps its filter, predicted frame by frame without observations, so
+    that its uncertainty grows as the motion model says a silent talker may have moved.  A new track
+    revives it when the deleted track's predicted density at the new observation is above the uniform
+    density of a new talker anywhere on the sphere (``1 / 4 pi`` per steradian): the old talker is then the
+    likelier explanation.  A deleted track is forgotten once its density is below that everywhere (its
+    talker could be anywhere) or after ``revive_time``.
+    """
+
+    revive = Param(bool, default=True, doc="deleted tracks come back with their id when heard where they may "
+                                           "be by now (their predicted density beats a new talker's)")
+    revive_time = Param(float, default=30.0, gt=0, unit="s",
+                        doc="a deleted track is forgotten after this long at most (bounds memory; a still "
+                            "talker's prediction stays narrow for minutes)")
+
+
+class Merge(Group):
+    """Two tracks on one talker become one: the one with more evidence keeps its id."""
+
+    merge = Param(bool, default=True,
+                  doc="merge two confirmed tracks whose states (direction and velocity) are statistically "
+                      "indistinguishable (a 99 % chi-square test on their difference)")
 
 
 class Handover(Group):
@@ -134,4 +151,4 @@ class Motion(Group):
         return problems
 
 
-__all__ = ["Lifecycle", "Hypotheses", "Observability", "Revival", "Handover", "Motion"]
+__all__ = ["Lifecycle", "Hypotheses", "Observability", "Revival", "Merge", "Handover", "Motion"]

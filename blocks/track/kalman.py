@@ -40,7 +40,7 @@ from flowears.groups import Uses
 from flowears.params import Param
 
 from .base import TrackerBlock
-from .groups import Handover, Hypotheses, Lifecycle, Motion, Observability, Revival
+from .groups import Handover, Hypotheses, Lifecycle, Merge, Motion, Observability, Revival
 from .tracker import TrackerCore
 
 LOG_2PI = math.log(2.0 * math.pi)
@@ -308,9 +308,7 @@ class KalmanBank:
 
     def restore(self, snapshot: dict[str, np.ndarray], frames: int) -> None:
         """Append a filter of :meth:`snapshot`, predicted over ``frames`` frames without observations."""
-        one = copy.copy(self)
-        for name, value in snapshot.items():
-            setattr(one, name, value.copy())
+        one = self._alone(snapshot)
         for _ in range(frames):
             one.predict()
         self.x = np.concatenate([self.x, one.x])
@@ -319,6 +317,36 @@ class KalmanBank:
             self.xm = np.concatenate([self.xm, one.xm], axis=1)
             self.Pm = np.concatenate([self.Pm, one.Pm], axis=1)
             self.mu = np.concatenate([self.mu, one.mu])
+
+    def advance(self, snapshot: dict[str, np.ndarray], frames: int) -> dict[str, np.ndarray]:
+        """A :meth:`snapshot` predicted over ``frames`` frames without observations (a new dict)."""
+        one = self._alone(snapshot)
+        for _ in range(frames):
+            one.predict()
+        return {name: getattr(one, name) for name in snapshot}
+
+    def log_density(self, snapshot: dict[str, np.ndarray], obs: np.ndarray) -> tuple[np.ndarray, float]:
+        """Log density per steradian of an observation of a :meth:`snapshot`'s source.
+
+        Returns ``(Q,)`` at the unit vectors ``obs`` ``(Q, 3)`` and the density's peak (its value at the
+        estimate): the predicted position's Gaussian with the observation noise added.
+        """
+        one = self._alone(snapshot)
+        at_obs = one.log_likelihood(obs)[0] - self.log_mass
+        basis = _tangent_basis(one.x[:, :3])[0]
+        s = basis @ (one.P[0, :3, :3] + self._r2_eye) @ basis.T
+        return at_obs, -LOG_2PI - 0.5 * math.log(float(np.linalg.det(s)))
+
+    def states(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(n, 6)`` states (direction, velocity) and ``(n, 6, 6)`` covariances of the tracks."""
+        return self.x, self.P
+
+    def _alone(self, snapshot: dict[str, np.ndarray]) -> KalmanBank:
+        """A bank holding only a snapshot's filter (copies of its arrays)."""
+        one = copy.copy(self)
+        for name, value in snapshot.items():
+            setattr(one, name, value.copy())
+        return one
 
     def remove(self, keep: np.ndarray) -> None:
         self.x = self.x[keep]
@@ -331,7 +359,7 @@ class KalmanBank:
 
 def make_kalman_tracker(dt: float = 512 / 48000, *, lifecycle: Lifecycle = Lifecycle(),
                         hypotheses: Hypotheses = Hypotheses(), observability: Observability = Observability(),
-                        revival: Revival = Revival(), handover: Handover = Handover(),
+                        revival: Revival = Revival(), merge: Merge = Merge(), handover: Handover = Handover(),
                         **bank_options) -> TrackerCore:
     """A Kalman multi-source tracker: call ``.step(potentials_frame)`` for each frame.
 
@@ -339,7 +367,7 @@ def make_kalman_tracker(dt: float = 512 / 48000, *, lifecycle: Lifecycle = Lifec
     (``alpha``, ``beta``, ``still``, ...).
     """
     return TrackerCore(KalmanBank(dt, **bank_options), dt, lifecycle=lifecycle, hypotheses=hypotheses,
-                       observability=observability, revival=revival, handover=handover)
+                       observability=observability, revival=revival, merge=merge, handover=handover)
 
 
 class Kalman(TrackerBlock):

@@ -17,7 +17,7 @@ from flowears.groups import Group, Uses
 from flowears.params import Param
 
 from .base import TrackerBlock
-from .groups import Handover, Hypotheses, Lifecycle, Motion, Observability, Revival
+from .groups import Handover, Hypotheses, Lifecycle, Merge, Motion, Observability, Revival
 from .tracker import TrackerCore
 
 STATIONARY, CONSTANT_VELOCITY, EXCITATION = 0, 1, 2
@@ -60,6 +60,17 @@ def _normalise(pos: np.ndarray, vel: np.ndarray, scratch: np.ndarray | None = No
 
 
 NOISE_POOL = 1 << 18
+#: Observation noise (about radians) of the particle filter's predicted density for revival: eq 31's
+#: narrow terms are about this wide.
+OBSERVATION_STD = math.radians(2.0)
+
+
+def _basis_at(u: np.ndarray) -> np.ndarray:
+    """``(2, 3)`` orthonormal basis of the plane tangent to the unit sphere at ``u`` ``(3,)``."""
+    helper = np.array([0.0, 0.0, 1.0]) if abs(u[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(helper, u)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(u, e1)])
 _add, _max = np.add.reduce, np.maximum.reduce      # ndarray.sum and .max without their Python wrappers
 
 
@@ -271,6 +282,45 @@ class ParticleBank:
         self._est = np.concatenate([self._est, one._est])
         self._p = None
 
+    def advance(self, snapshot: tuple[np.ndarray, np.ndarray, np.ndarray],
+                frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A :meth:`snapshot` whose particles are predicted over ``frames`` frames (eqs 7-10)."""
+        one = copy.copy(self)
+        one.X, one.w, one._est = (np.ascontiguousarray(a).copy() for a in snapshot)
+        one._p = None
+        for _ in range(frames):
+            one.predict()
+        one._estimate()
+        return one.X, one.w, one._est
+
+    def log_density(self, snapshot: tuple[np.ndarray, np.ndarray, np.ndarray],
+                    obs: np.ndarray) -> tuple[np.ndarray, float]:
+        """Log density per steradian of an observation of a :meth:`snapshot`'s source, ``(Q,)`` at ``obs``
+        ``(Q, 3)``, and its peak: the particle cloud's Gaussian fit in the tangent plane at its estimate,
+        with an observation noise of :data:`OBSERVATION_STD`."""
+        X, w, est = snapshot
+        u = est[0] / np.linalg.norm(est[0])
+        basis = _basis_at(u)                                       # (2, 3)
+        pts = basis @ X[0:3, 0]                                     # (2, F) tangent coordinates
+        mean = pts @ w[0]
+        d = pts - mean[:, None]
+        cov = (d * w[0]) @ d.T + OBSERVATION_STD ** 2 * np.eye(2)
+        proj = obs @ basis.T                                       # (Q, 2)
+        theta = np.arccos(np.clip(obs @ u, -1.0, 1.0))
+        norm = np.maximum(np.linalg.norm(proj, axis=1), 1e-300)
+        e = proj * (theta / norm)[:, None] - mean                  # azimuthal-equidistant coordinates
+        maha = np.einsum("qi,ij,qj->q", e, np.linalg.inv(cov), e)
+        peak = -math.log(2.0 * math.pi) - 0.5 * math.log(float(np.linalg.det(cov)))
+        return peak - 0.5 * maha, peak
+
+    def states(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(n, 6)`` weighted mean states (direction, velocity) and ``(n, 6, 6)`` covariances of the particles."""
+        s = self.X[0:6]                                            # (6, n, F)
+        mean = _einsum("knf,nf->nk", s, self.w)
+        d = s - mean.T[:, :, None]
+        cov = _einsum("inf,jnf,nf->nij", d, d, self.w)
+        return mean, cov
+
     def remove(self, keep: np.ndarray) -> None:
         # Contiguous, so that predict()'s flat view of the motion states writes into X itself (the
         # fancy index alone can give a transposed layout, where that view would be a lost copy).
@@ -283,7 +333,7 @@ class ParticleBank:
 def make_particle_tracker(particles: int = 500, dt: float = 512 / 48000, rng: np.random.Generator | None = None,
                           *, lifecycle: Lifecycle = Lifecycle(), hypotheses: Hypotheses = Hypotheses(),
                           observability: Observability = Observability(), revival: Revival = Revival(),
-                          handover: Handover = Handover(), **bank_options) -> TrackerCore:
+                          merge: Merge = Merge(), handover: Handover = Handover(), **bank_options) -> TrackerCore:
     """A particle-filter multi-source tracker: call ``.step(potentials_frame)`` for each frame.
 
     The groups go to :class:`~.tracker.TrackerCore` as they are, ``bank_options`` to :class:`ParticleBank`
@@ -291,7 +341,7 @@ def make_particle_tracker(particles: int = 500, dt: float = 512 / 48000, rng: np
     """
     bank = ParticleBank(particles, dt, rng=rng if rng is not None else np.random.default_rng(0), **bank_options)
     return TrackerCore(bank, dt, lifecycle=lifecycle, hypotheses=hypotheses, observability=observability,
-                       revival=revival, handover=handover)
+                       revival=revival, merge=merge, handover=handover)
 
 
 class ParticleStates(Group):

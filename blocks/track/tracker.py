@@ -18,13 +18,19 @@ track is deleted after ``delete_time`` seconds without evidence; the allowance g
 track outlives the pauses between sentences while a short-lived track on a reflection goes quickly.
 Ids start at 1 and are never reused within a run; a track keeps its slot for its whole life.
 
-Revival (``revive_time`` > 0): a confirmed track that is deleted is kept aside, with its filter, for
-``revive_time`` seconds.  A new track that starts within ``revive_separation`` of where such a track
-was last heard (its estimate at its last frame of evidence) starts from its filter instead (predicted
-over the frames it was away, without observations) and, once confirmed, takes back its id and its
-evidence: a talker who pauses longer than the track's allowance keeps one id (and, with the Kalman
-filters, the position averaged over everything said before), and the deleted track did not appear on
-the output while it was away.  A new track that is not confirmed gives the old one back.
+Revival (``revive``): a confirmed track that is deleted is kept aside with its filter, which goes on
+predicting without observations, so that its uncertainty grows the way the motion model says a silent
+talker may move.  A new observation revives it when the deleted track's predicted density there is above
+the uniform density ``1 / 4 pi`` of a new talker anywhere: the new track starts from the old filter and,
+once confirmed, takes back its id and its evidence.  A talker who pauses keeps one id for as long as it
+can plausibly be where its track predicts; the deleted track does not appear on the output while it is
+away, and is forgotten when its density is below the uniform one everywhere (or after ``revive_time``).
+A new track that is not confirmed gives the old one back.
+
+Merge (``merge``): two confirmed tracks whose states (direction and velocity) differ by less than their
+uncertainty allows (a 99 % chi-square test on the 6-D difference with the sum of their covariances) are
+one talker tracked twice; the one with less evidence is deleted and the other keeps its id.  Two
+talkers crossing are not merged: their velocities differ.
 
 Hand-over (``handover_separation`` > 0): when a track is confirmed within that angle of a confirmed track
 that has had no evidence for ``delete_time`` or more, the quiet one is deleted at once rather than at the
@@ -41,9 +47,13 @@ from typing import Protocol
 import numpy as np
 
 from .assignment import exhaustive_posteriors, pair_and_new_posteriors
-from .groups import Handover, Hypotheses, Lifecycle, Observability, Revival
+from .groups import Handover, Hypotheses, Lifecycle, Merge, Observability, Revival
 
 LOG_4PI = math.log(4.0 * math.pi)
+#: 99 % quantile of the chi-square law with 6 degrees of freedom: the merge test of two 6-D states.
+CHI2_6_99 = 16.812
+#: Tracks farther apart than this are never tested for a merge (a cheap pre-filter).
+MERGE_COS = math.cos(math.radians(30.0))
 
 
 class FilterBank(Protocol):
@@ -74,7 +84,11 @@ class FilterBank(Protocol):
 
     # Optional, for revival (a bank without them never revives a track):
     #   snapshot(k) -> object: a copy of filter k's state;
+    #   advance(snapshot, frames: int) -> object: that state predicted over ``frames`` frames;
+    #   log_density(snapshot, obs (Q, 3)) -> ((Q,), float): log density per steradian of an observation of
+    #       the snapshot's source at ``obs``, and its peak;
     #   restore(snapshot, frames: int) -> None: append that filter, predicted over ``frames`` frames.
+    # Optional, for merging: states() -> ((n, 6), (n, 6, 6)): direction and velocity and their covariance.
 
 
 @dataclass
@@ -89,17 +103,17 @@ class Ghost:
         Frames of evidence it had gathered.
     frame : int
         Frame count at its deletion.
-    position : numpy.ndarray
-        ``(3,)`` unit vector, its estimate when it last had evidence (where the talker was last heard).
     filter : object
-        Its filter's :meth:`FilterBank.snapshot`.
+        Its filter's :meth:`FilterBank.snapshot`, predicted up to frame ``at``.
+    at : int
+        Frame count the filter is predicted to.
     """
 
     id: int
     evident: int
     frame: int
-    position: np.ndarray
     filter: object
+    at: int
 
 
 def frames_for(seconds: float, dt: float) -> int:
@@ -129,17 +143,19 @@ class TrackerCore:
     observability : Observability
         Activity and existence probabilities (eqs 19-24).
     revival : Revival
-        How long, and how near, a deleted track can come back with its id.
+        Whether a deleted track can come back with its id, and for how long at most.
+    merge : Merge
+        Whether two tracks on one talker are merged.
     handover : Handover
         The hand-over angle (0: off).
     """
 
     def __init__(self, bank: FilterBank, dt: float, *, lifecycle: Lifecycle = Lifecycle(),
                  hypotheses: Hypotheses = Hypotheses(), observability: Observability = Observability(),
-                 revival: Revival = Revival(), handover: Handover = Handover()) -> None:
+                 revival: Revival = Revival(), merge: Merge = Merge(), handover: Handover = Handover()) -> None:
         self.bank = bank
         self.lifecycle, self.hypotheses, self.observability = lifecycle, hypotheses, observability
-        self.revival, self.handover = revival, handover
+        self.revival, self.merge, self.handover = revival, merge, handover
         self.slots = int(lifecycle.slots)
         self.dt = float(dt)
         self.confirm_frames = frames_for(lifecycle.confirm_time, dt)
@@ -147,9 +163,10 @@ class TrackerCore:
         self.delete_frames = frames_for(lifecycle.delete_time, dt)
         self.delete_frames_max = max(self.delete_frames, frames_for(lifecycle.delete_time_max, dt))
         self.establish_frames = frames_for(lifecycle.establish_time, dt)
-        revivable = callable(getattr(bank, "snapshot", None)) and callable(getattr(bank, "restore", None))
-        self.revive_frames = frames_for(revival.revive_time, dt) if revival.revive_time > 0 and revivable else 0
-        self._cos_revive = math.cos(math.radians(revival.revive_separation))
+        revivable = all(callable(getattr(bank, name, None)) for name in ("snapshot", "advance", "log_density",
+                                                                             "restore"))
+        self.revive_frames = frames_for(revival.revive_time, dt) if revival.revive and revivable else 0
+        self._merging = merge.merge and callable(getattr(bank, "states", None))
         hand = math.radians(handover.handover_separation)
         self._cos_handover = math.cos(hand) if hand > 0 else None
         # the values read every frame, as plain floats (a group's attribute is a dictionary look-up)
@@ -182,7 +199,6 @@ class TrackerCore:
         self.evident: list[int] = []     # frames of evidence (sum_q P_s(q) P_q >= evidence_level)
         self.quiet: list[int] = []       # consecutive frames without evidence
         self.revive: list[Ghost | None] = []   # the deleted track a tentative one would revive
-        self.heard: list[np.ndarray | None] = []   # with revival: each track's estimate at its last evidence
         # diagnostics of the last frame
         self.last_p_pair = np.zeros((0, 0))
         self.last_p_h2 = np.zeros(0)
@@ -281,9 +297,6 @@ class TrackerCore:
         got = [e >= confirm for e in evidence]
         self.evident = evident = [c + g for c, g in zip(self.evident, got)]
         self.quiet = quiet = [0 if g else c + 1 for c, g in zip(self.quiet, got)]
-        if self.revive_frames and any(got):
-            positions = self.bank.positions()
-            self.heard = [positions[k].copy() if g else h for k, (g, h) in enumerate(zip(got, self.heard))]
         # the allowance without evidence grows from delete_time to delete_time_max with the evidence gathered,
         # and back down as the track's speed approaches moving_speed; the speeds are only computed when a
         # deletion depends on them (between the shortest and the longest allowance)
@@ -322,8 +335,36 @@ class TrackerCore:
             drop.append(q >= low + int(extra))
         if confirmed and self._cos_handover is not None:
             self._hand_over(confirmed, drop)
+        merged = self._merged(drop) if self._merging else ()
         if any(drop):
-            self._keep([not d for d in drop])
+            self._keep([not d for d in drop], merged)
+
+    def _merged(self, drop: list[bool]) -> set[int]:
+        """Mark for deletion the confirmed tracks that duplicate another; their indices.
+
+        Of two confirmed tracks whose 6-D states differ by less than the 99 % chi-square bound under the sum
+        of their covariances, the one with less evidence goes (the other keeps its id).
+        """
+        live = [k for k, i in enumerate(self.ids) if i >= 0 and not drop[k]]
+        if len(live) < 2:
+            return set()
+        positions = self.bank.positions()
+        close = [(a, b) for n, a in enumerate(live) for b in live[n + 1:]
+                 if float(positions[a] @ positions[b]) > MERGE_COS]
+        if not close:
+            return set()
+        x, cov = self.bank.states()
+        merged: set[int] = set()
+        for a, b in close:
+            if a in merged or b in merged:
+                continue
+            d = x[a] - x[b]
+            c = cov[a] + cov[b] + 1e-9 * np.eye(6)
+            if float(d @ np.linalg.solve(c, d)) < CHI2_6_99:
+                gone = b if self.evident[a] >= self.evident[b] else a
+                merged.add(gone)
+                drop[gone] = True
+        return merged
 
     def _hand_over(self, confirmed: list[int], drop: list[bool]) -> None:
         """Mark for deletion the quiet confirmed tracks near the tracks ``confirmed`` in this frame.
@@ -339,25 +380,19 @@ class TrackerCore:
                         and float(positions[j] @ positions[k]) > self._cos_handover):
                     drop[j] = True
 
-    def _keep(self, keep: list[bool]) -> None:
+    def _keep(self, keep: list[bool], merged: set[int] | tuple = ()) -> None:
         if self.revive_frames:
-            positions = None
             for k, kept in enumerate(keep):
-                if kept:
+                if kept or k in merged:        # a merged duplicate is not a talker that went quiet
                     continue
                 if self.ids[k] >= 0:
-                    if positions is None:
-                        positions = self.bank.positions()
-                    heard = self.heard[k]
-                    self.ghosts.append(Ghost(self.ids[k], self.evident[k], self.frame,
-                                             positions[k].copy() if heard is None else heard,
-                                             self.bank.snapshot(k)))
+                    self.ghosts.append(Ghost(self.ids[k], self.evident[k], self.frame, self.bank.snapshot(k),
+                                             self.frame))
                 elif self.revive[k] is not None:      # not confirmed: the deleted track stays revivable
                     self.ghosts.append(self.revive[k])
             self.ghosts.sort(key=lambda g: g.frame)
         self.bank.remove(np.array(keep, bool))
-        for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet", "revive",
-                     "heard"):
+        for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet", "revive"):
             setattr(self, name, [v for v, k in zip(getattr(self, name), keep) if k])
 
     def _create(self, obs: np.ndarray, p_h2: np.ndarray) -> None:
@@ -371,14 +406,13 @@ class TrackerCore:
             if existing.shape[0] and np.max(existing @ obs[q]) > self._cos_sep:
                 continue
             free = min(set(range(self.slots)).difference(self.slot))
-            ghost = self._ghost_near(obs[q])
+            ghost = self._ghost_for(obs[q])
             if ghost is None:
                 self.bank.spawn(obs[q])
             else:
                 self.ghosts.remove(ghost)
-                self.bank.restore(ghost.filter, self.frame - ghost.frame)
+                self.bank.restore(ghost.filter, 0)
             self.revive.append(ghost)
-            self.heard.append(None if ghost is None else ghost.position)
             p = float(p_h2[q])
             self.slot.append(free)
             self.ids.append(-1)
@@ -391,13 +425,27 @@ class TrackerCore:
             self.quiet.append(0)
             existing = np.concatenate([existing, obs[q][None, :]])
 
-    def _ghost_near(self, direction: np.ndarray) -> Ghost | None:
-        """The deleted track nearest ``direction`` ``(3,)`` within ``revive_separation``, if any."""
-        best, best_cos = None, self._cos_revive
+    def _ghost_for(self, direction: np.ndarray) -> Ghost | None:
+        """The deleted track likeliest to be the talker heard at ``direction`` ``(3,)``, if any beats a new one.
+
+        Each deleted track's filter is predicted up to this frame; one whose predicted density at
+        ``direction`` is above the uniform ``1 / 4 pi`` of a new talker is a candidate, the densest wins.  A
+        deleted track whose density is below the uniform one everywhere is forgotten.
+        """
+        if not self.ghosts:
+            return None
+        best, best_log, kept = None, -LOG_4PI, []
+        obs = direction[None, :]
         for g in self.ghosts:
-            c = float(g.position @ direction)
-            if c > best_cos:
-                best, best_cos = g, c
+            if g.at < self.frame:
+                g.filter, g.at = self.bank.advance(g.filter, self.frame - g.at), self.frame
+            at_obs, peak = self.bank.log_density(g.filter, obs)
+            if peak <= -LOG_4PI:
+                continue
+            kept.append(g)
+            if float(at_obs[0]) > best_log:
+                best, best_log = g, float(at_obs[0])
+        self.ghosts = kept
         return best
 
     def _output(self, out: np.ndarray) -> None:

@@ -58,6 +58,14 @@ def summarize(metrics: dict) -> dict:
     s["false_track_s"] = metrics["false_tracks"]["false_track_s"]
     s["longest_false_track_s"] = metrics["false_tracks"]["longest_false_track_s"]
     s["id_switches"] = sum(v["id_switches"] for v in src.values())
+    # identity: how many ids each talker was matched to, and the share of its matched time its main id holds
+    ids = [len(v["matched_ids"]) if v.get("matched_ids") else None for v in src.values()]
+    shares = [max(v["matched_ids"].values()) / sum(v["matched_ids"].values()) if v.get("matched_ids") else None
+              for v in src.values()]
+    s["ids_per_talker"], s["worst_ids_per_talker"] = _mean_worst(ids, +1)
+    s["main_id_share"], s["worst_main_id_share"] = _mean_worst(shares, -1)
+    for k in ("idf1", "idp", "idr"):
+        s[k] = (metrics.get("identity") or {}).get(k)
     s["crossings"] = len(metrics["crossings"])
     s["swaps"] = sum(1 for c in metrics["crossings"] if c["swapped"])
     s["undecided_crossings"] = sum(1 for c in metrics["crossings"] if c["swapped"] is None)

@@ -276,5 +276,30 @@ def tracking_metrics(truth: Truth, tracks: Tracks, gate_deg: float = 10.0, cross
     }
     all_ids = sorted({int(i) for p in m.present for i in p})
     metrics = {"sources": per_source, "false_tracks": false, "crossings": crossings(truth, m, crossing_deg),
-               "track_ids": all_ids}
+               "track_ids": all_ids, "identity": identity_scores(per_source, m, dt)}
     return metrics, m
+
+
+def identity_scores(per_source: dict[str, dict], m: Matching, dt: float) -> dict[str, float | None]:
+    """IDF1 (Ristani et al. 2016): identity precision and recall under the best one-to-one id-talker mapping.
+
+    Each talker is paired with at most one track id and each id with at most one talker, for the whole
+    scene, so as to maximise the time they are matched (``matched_ids``); that time is ``idtp_s``.
+    ``idf1 = 2 idtp / (active + tracked)``, where ``active`` is the talkers' active time and ``tracked``
+    the time of every track present (matched or not): a talker split over two ids, or a ghost track,
+    lowers it, and so does silence (an output with no track scores 0, not better than a wrong one).
+    """
+    names = list(per_source)
+    ids = sorted({i for v in per_source.values() for i in (v.get("matched_ids") or {})})
+    active = sum(v["active_s"] for v in per_source.values())
+    tracked = sum(p.size for p in m.present) * dt
+    idtp = 0.0
+    if names and ids:
+        overlap = np.array([[per_source[n].get("matched_ids", {}).get(i, 0.0) for i in ids] for n in names])
+        r, c = linear_sum_assignment(-overlap)
+        idtp = float(overlap[r, c].sum())
+    total = active + tracked
+    return {"idtp_s": idtp, "tracked_s": tracked,
+            "idf1": 2.0 * idtp / total if total > 0 else None,
+            "idp": idtp / tracked if tracked > 0 else None,
+            "idr": idtp / active if active > 0 else None}

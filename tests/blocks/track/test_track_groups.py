@@ -14,7 +14,7 @@ from flowears.api import check
 from flowears.block import ParamProblems, StreamMeta
 from flowears.blocks.track import Kalman, ParticleFilter
 from flowears.blocks.track import synthetic as sy
-from flowears.blocks.track.groups import Handover, Hypotheses, Lifecycle, Motion, Observability, Revival
+from flowears.blocks.track.groups import Handover, Hypotheses, Lifecycle, Merge, Motion, Observability, Revival
 from flowears.blocks.track.particle_filter import ParticleStates
 from flowears.params import ParamError
 from flowears.testing import run_block
@@ -93,7 +93,7 @@ def test_the_core_gets_the_blocks_groups_as_they_are(cls):
     core = block._core
     assert core.lifecycle is block.lifecycle and core.hypotheses is block.hypotheses
     assert core.observability is block.observability and core.revival is block.revival
-    assert core.handover is block.handover
+    assert core.handover is block.handover and core.merge is block.merging
     # degrees and seconds in the groups, radians and frames in the core
     assert core._cos_handover == math.cos(math.radians(25.0)) and core._moving_speed == math.inf
     assert core.revive_frames == math.ceil(3.0 * 48000 / 512) and core.slots == 8
@@ -148,8 +148,9 @@ def test_particle_states_check():
 
 
 def test_revival_and_handover_bounds():
-    assert Revival().revive_time == 0.0 and Handover().handover_separation == 0.0   # off unless a graph asks
-    with pytest.raises(ParamError, match="revive_separation must be > 0 deg"):
-        Revival(revive_separation=0)
+    assert Revival().revive and Merge().merge                        # on: no knob beyond the switch
+    assert Handover().handover_separation == 0.0                       # off unless a graph asks
+    with pytest.raises(ParamError, match="revive_time must be > 0 s"):
+        Revival(revive_time=0)
     with pytest.raises(ParamError, match="handover_separation must be <= 90 deg"):
         Handover(handover_separation=120)

@@ -1,4 +1,4 @@
-"""Revival: a talker whose pause outlasts its track's allowance gets its id back (``revive_time``)."""
+"""Revival: a talker whose pause outlasts its track's allowance gets its id back where its track predicts it."""
 
 from __future__ import annotations
 
@@ -14,15 +14,18 @@ from flowears.blocks.track.tracker import TrackerCore
 
 
 def particle(**options):
-    return make_particle_tracker(rng=np.random.default_rng(7), lifecycle=lifecycle(), **options)
+    options.setdefault("lifecycle", lifecycle())
+    return make_particle_tracker(rng=np.random.default_rng(7), **options)
 
 
 def kalman(**options):
-    return make_kalman_tracker(lifecycle=lifecycle(), **options)
+    options.setdefault("lifecycle", lifecycle())
+    return make_kalman_tracker(**options)
 
 
 def kalman_imm(**options):
-    return make_kalman_tracker(still=(0.5, 0.005), lifecycle=lifecycle(), **options)
+    options.setdefault("lifecycle", lifecycle())
+    return make_kalman_tracker(still=(0.5, 0.005), **options)
 
 
 TRACKERS = [pytest.param(particle, id="particle"), pytest.param(kalman, id="kalman"),
@@ -47,30 +50,48 @@ def _ids_before_after(out: np.ndarray, truth: np.ndarray) -> tuple[int, int]:
 def test_a_talker_back_after_a_long_pause_gets_its_id_back(make):
     # the pause (2.5 s) outlasts the longest allowance (delete_time_max 1.5 s), so the track is deleted
     truth, pot = _talk_pause_talk(2.5)
-    for revive, same in ((0.0, False), (3.0, True)):
-        out = run(make(revival=Revival(revive_time=revive)), pot)
+    for revive in (False, True):
+        out = run(make(revival=Revival(revive=revive)), pot)
         before, after = _ids_before_after(out, truth)
         assert before >= 1 and after >= 1
-        assert (before == after) == same, (revive, before, after)
+        assert (before == after) == revive, (revive, before, after)
         # deleted while away: no track on the output in the middle of the pause
         middle = int((2.0 + 1.6) / FRAME_DT)
         assert not (out[middle:middle + 20, :, 0] >= 0).any()
 
 
 @pytest.mark.parametrize("make", TRACKERS)
-def test_no_revival_after_revive_time_or_elsewhere(make):
+def test_no_revival_after_revive_time_or_far_from_the_prediction(make):
     truth, pot = _talk_pause_talk(2.5)
     out = run(make(revival=Revival(revive_time=0.5)), pot)        # the track was gone for > 0.5 s
     before, after = _ids_before_after(out, truth)
     assert before != after
-    # the talker comes back 40 degrees away: a new track, a new id
+    # a talker comes back 140 degrees away, beyond where the deleted track's prediction reaches: a new id
+    # (the Kalman prediction stays within tens of degrees after 3 s; the particle filter's excitation state
+    # spreads its cloud wider)
     talk = int(2.0 / FRAME_DT)
     moved = truth.copy()
-    moved[talk:] = sy.static(70.0, len(truth) - talk, 10.0)
+    moved[talk:] = sy.static(170.0, len(truth) - talk, 10.0)
     moved[talk:talk + int(2.5 / FRAME_DT)] = np.nan
-    out = run(make(revival=Revival(revive_time=3.0)), sy.potentials_stream(moved[None], seed=21))
+    out = run(make(), sy.potentials_stream(moved[None], seed=21))
     before, after = _ids_before_after(out, moved)
     assert before >= 1 and after >= 1 and before != after
+
+
+@pytest.mark.parametrize("make", TRACKERS[1:])
+def test_a_walker_keeps_its_id_through_a_pause_where_its_track_predicts_it(make):
+    # a talker walks at 20 deg/s, pauses 1.5 s while walking on, and speaks again 30 deg further: the
+    # deleted track's prediction (moving on, its uncertainty grown) covers where it is heard again; the same
+    # talker back at the place it fell silent would be far from that prediction
+    talk, pause, again = int(2.0 / FRAME_DT), int(1.5 / FRAME_DT), int(1.0 / FRAME_DT)
+    frames = talk + pause + again
+    walker = sy.moving(0.0, 20.0 * frames * FRAME_DT, frames, 5.0)
+    walker[talk:talk + pause] = np.nan
+    out = run(make(lifecycle=lifecycle(delete_time=0.2, delete_time_max=0.3)), sy.potentials_stream(walker[None],
+                                                                                                      seed=29))
+    before, after = _ids_before_after(out, walker)
+    assert before >= 1 and before == after
+    assert len(all_ids(out)) == 1
 
 
 @pytest.mark.parametrize("make", TRACKERS[1:])
@@ -80,12 +101,12 @@ def test_a_revived_track_starts_from_its_old_estimate(make):
     truth, pot = _talk_pause_talk(2.5, seed=23)
     back = int(4.5 / FRAME_DT)
     errors = {}
-    for revive in (0.0, 3.0):
-        out = run(make(revival=Revival(revive_time=revive)), pot)
+    for revive in (False, True):
+        out = run(make(revival=Revival(revive=revive)), pot)
         _, after = _ids_before_after(out, truth)
         err = track_error(out, truth, after)[back:back + int(0.3 / FRAME_DT)]
         errors[revive] = float(np.nanmean(err))
-    assert errors[3.0] < errors[0.0], errors
+    assert errors[True] < errors[False], errors
 
 
 def test_two_talkers_each_get_their_own_id_back():
@@ -95,7 +116,7 @@ def test_two_talkers_each_get_their_own_id_back():
     a[talk:talk + pause] = np.nan
     b[talk:talk + pause] = np.nan
     pot = sy.potentials_stream(np.stack([a, b]), seed=25)
-    out = run(kalman_imm(revival=Revival(revive_time=3.0)), pot)
+    out = run(kalman_imm(), pot)
     for truth in (a, b):
         before, after = _ids_before_after(out, truth)
         assert before >= 1 and before == after
@@ -103,20 +124,20 @@ def test_two_talkers_each_get_their_own_id_back():
 
 
 class _PlainBank:
-    """A user's filter bank without snapshot/restore: revival is off, the tracker still runs."""
+    """A user's filter bank without the revival methods: revival is off, the tracker still runs."""
 
     def __init__(self):
         self.inner = make_kalman_tracker().bank
 
     def __getattr__(self, name):
-        if name in ("snapshot", "restore"):
+        if name in ("snapshot", "advance", "log_density", "restore"):
             raise AttributeError(name)
         return getattr(self.inner, name)
 
 
 def test_a_bank_without_snapshots_never_revives():
     truth, pot = _talk_pause_talk(2.5)
-    core = TrackerCore(_PlainBank(), FRAME_DT, lifecycle=lifecycle(), revival=Revival(revive_time=3.0))
+    core = TrackerCore(_PlainBank(), FRAME_DT, lifecycle=lifecycle(), revival=Revival())
     assert core.revive_frames == 0
     before, after = _ids_before_after(run(core, pot), truth)
     assert before >= 1 and after >= 1 and before != after

@@ -8,6 +8,7 @@ import pytest
 from track_scenes import FRAME_DT, all_ids, lifecycle, majority, matched_ids, run, track_error
 
 from flowears.blocks.track import synthetic as sy
+from flowears.blocks.track.groups import Revival
 from flowears.blocks.track.kalman import make_kalman_tracker
 from flowears.blocks.track.particle_filter import make_particle_tracker
 
@@ -153,7 +154,7 @@ def test_an_established_track_outlives_a_pause_that_deletes_a_young_one(make):
     # delete_time 0.5 s for a new track, growing to delete_time_max 1.0 s with 1 s of evidence
     for talk, kept in ((0.3, False), (2.0, True)):
         truth, pot = _pause_stream(talk, 0.8, seed=17)
-        out = run(make(), pot)
+        out = run(make(revival=Revival(revive=False)), pot)    # the allowance alone, without revival
         ids = matched_ids(out, truth)
         before = majority(ids[:int(talk / FRAME_DT)])
         after = majority(ids[-int(0.3 / FRAME_DT):])

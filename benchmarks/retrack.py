@@ -1,0 +1,191 @@
+"""Re-run only the tracker of finished suite runs on their recorded potentials, and score the tracks.
+
+Localization does not depend on the tracker's parameters, so a sweep over them need not redo it: this
+reads each run's ``potentials.jsonl`` (written by the standard graph), runs a tracking block on it exactly
+as the graph would (same update interval, batch of 64 frames, seed), scores the tracks against the
+scene's truth with ``flowears eval``'s matching, and prints the per-class means of a batch folder's scenes,
+one table row per sweep point.  MOTA is the CLEAR MOT accuracy on the truth timeline,
+``1 - (missed + ghost + id switches) / active``, all in truth frames; IDF1 the identity F1 of
+``flowears eval`` (docs/evaluate.md), the figure a sweep maximises: MOTA prefers no output at all to a
+track whose direction is off (a miss and a ghost at once), IDF1 does not.  It is the fast inner loop of
+tuning on the dev split (a minute or two a point, where a ``flowears batch --sweep`` over the whole graph
+takes ten times longer); the values it picks are then checked with ``benchmarks/bench_suite.py`` on the
+full graph.
+
+The potentials in ``potentials.jsonl`` are rounded to 6 decimals, so a replay with the graph's own
+parameters gives tracks close to, not bit-equal to, the run's ``tracks.jsonl``.
+
+Usage::
+
+    python benchmarks/retrack.py out/suite/dev                          # the graph's tracker, per class
+    python benchmarks/retrack.py out/suite/dev --set track.delete_time=0.5 \
+        --sweep track.revive_time=0,3,6 --sweep track.new_threshold=0.1,0.3
+    python benchmarks/retrack.py out/suite/dev --type track.ParticleFilter --jobs 2
+
+``BATCH_DIR`` is a ``flowears batch`` folder (``results.csv``, ``runs/``) of a suite; ``--graph`` (default
+``graphs/manyears.yaml``) gives the tracking block's type and parameters, ``--set`` and ``--sweep`` override
+them (``track.NAME=VALUE``, YAML values).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+KEYS = ["idf1", "mota", "detection_rate", "loc_error_median_deg", "ids_per_talker", "main_id_share", "false_track_s",
+        "longest_false_track_s", "swaps"]
+HEAD = ["IDF1", "MOTA", "det", "med°", "ids/t", "main", "ghost s", "longest", "swaps"]
+
+
+def load_potentials(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``(T,)`` frame times (s) and ``(T, Q, 5)`` potentials (x, y, z, energy, probability) of a run."""
+    times, rows = [], []
+    with path.open() as f:
+        for line in f:
+            d = json.loads(line)
+            times.append(d["t"])
+            rows.append([[p["x"], p["y"], p["z"], p["energy"], p["probability"]] for p in d["potentials"]])
+    return np.asarray(times), np.asarray(rows, float)
+
+
+def graph_tracker(graph: Path, block_id: str = "track") -> tuple[str, dict]:
+    """The type and parameters of the tracking block of a graph file."""
+    spec = yaml.safe_load(graph.read_text())["blocks"][block_id]
+    params = {k: v for k, v in spec.items() if k != "type"}
+    return spec["type"], params
+
+
+def run_scene(job: tuple) -> dict:
+    """Track one run's potentials with ``params`` and score the tracks (one scene's figures)."""
+    run_dir, truth_path, type_name, params, labels = job
+    from flowears.block import StreamMeta
+    from flowears.evaluate.io import Tracks, load_truth
+    from flowears.evaluate.tracking import tracking_metrics
+    from flowears.registry import resolve
+    from flowears.testing import run_block
+
+    info = json.loads((run_dir / "run.json").read_text())
+    rate, hop = float(info["sample_rate"]), int(info["hop"])
+    times, pots = load_potentials(run_dir / "potentials.jsonl")
+    block = resolve(type_name, ROOT)(**params)
+    meta = StreamMeta(sample_rate=rate, hop=hop, frame_length=2 * hop)
+    tracks = run_block(block, {"potentials": pots}, meta, batch=64, block_id="track")["tracks"]
+    keep = tracks[..., 0] >= 0
+    frame_idx, _ = np.nonzero(keep)
+    entries = tracks[keep]
+    xyz = entries[:, 1:4] / np.maximum(np.linalg.norm(entries[:, 1:4], axis=1, keepdims=True), 1e-12)
+    tr = Tracks(frame_t=times, entry_frame=frame_idx, ids=entries[:, 0].astype(int), xyz=xyz,
+                activity=entries[:, 4], period=hop / rate)
+    truth = load_truth(truth_path)
+    metrics, _ = tracking_metrics(truth, tr)
+    return scene_figures(metrics, labels)
+
+
+def scene_figures(metrics: dict, labels: list[str]) -> dict:
+    """The per-scene figures the tables average, from ``tracking_metrics``."""
+    det, med, ids, share = [], [], [], []
+    active = sum(src["active_s"] for src in metrics["sources"].values())
+    missed = sum(src["active_s"] - src["detected_s"] for src in metrics["sources"].values())
+    switches = sum(src["id_switches"] for src in metrics["sources"].values()) * 0.01   # one truth frame each
+    false = metrics["false_tracks"]["false_track_s"]
+    for src in metrics["sources"].values():
+        if src["detection_rate"] is not None:
+            det.append(src["detection_rate"])
+        if src.get("loc_error_median_deg") is not None:
+            med.append(src["loc_error_median_deg"])
+        matched = src.get("matched_ids") or {}
+        if matched:
+            ids.append(len(matched))
+            share.append(max(matched.values()) / sum(matched.values()))
+    mota = 1.0 - (missed + false + switches) / active if active else None
+    return {"labels": labels, "idf1": metrics["identity"]["idf1"], "mota": mota,
+            "detection_rate": mean(det), "loc_error_median_deg": mean(med),
+            "ids_per_talker": mean(ids), "main_id_share": mean(share),
+            "false_track_s": metrics["false_tracks"]["false_track_s"],
+            "longest_false_track_s": metrics["false_tracks"]["longest_false_track_s"],
+            "swaps": sum(bool(c.get("swapped")) for c in metrics["crossings"])}
+
+
+def mean(values: list[float]) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def class_means(rows: list[dict], classes: list[str]) -> dict[str, dict[str, float | None]]:
+    """Mean of each figure over the scenes of each class ('all' first)."""
+    out = {}
+    for cls in classes:
+        sel = [r for r in rows if cls == "all" or cls in r["labels"]]
+        out[cls] = {}
+        for k in KEYS:
+            v = [r[k] for r in sel if r[k] is not None]
+            out[cls][k] = (sum(v) if k == "swaps" else sum(v) / len(v)) if v else None
+        out[cls]["n"] = len(sel)
+    return out
+
+
+def parse_value(text: str):
+    return yaml.safe_load(text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("batch_dir", type=Path)
+    ap.add_argument("--graph", type=Path, default=ROOT / "graphs" / "manyears.yaml")
+    ap.add_argument("--type", dest="type_name", help="tracking block type (default: the graph's)")
+    ap.add_argument("--set", action="append", default=[], metavar="track.NAME=VALUE")
+    ap.add_argument("--sweep", action="append", default=[], metavar="track.NAME=V1,V2")
+    ap.add_argument("--classes", default="all,static,moving,crossing,onoff,many-talkers,reverberant")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--limit", type=int, help="only the first N scenes")
+    ap.add_argument("--json", type=Path, help="also write every point's class means to this file")
+    args = ap.parse_args(argv)
+
+    type_name, params = graph_tracker(args.graph)
+    type_name = args.type_name or type_name
+    for item in args.set:
+        key, _, value = item.partition("=")
+        params[key.removeprefix("track.")] = parse_value(value)
+    axes = []
+    for item in args.sweep:
+        key, _, values = item.partition("=")
+        axes.append([(key.removeprefix("track."), parse_value(v)) for v in values.split(",")])
+    points = [dict(p) for p in itertools.product(*axes)] if axes else [{}]
+
+    scenes = []
+    with (args.batch_dir / "results.csv").open() as f:
+        for row in csv.DictReader(f):
+            if row.get("status") == "complete":
+                scenes.append((Path(row["run_dir"]), Path(row["input"]) / "truth.json", row["labels"].split()))
+    scenes = scenes[: args.limit] if args.limit else scenes
+    classes = args.classes.split(",")
+    results = []
+    print(f"{type_name} on {len(scenes)} scenes of {args.batch_dir}; base {params}", flush=True)
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for point in points:
+            p = {**params, **point}
+            jobs = [(run, truth, type_name, p, labels) for run, truth, labels in scenes]
+            rows = list(pool.map(run_scene, jobs, chunksize=4))
+            means = class_means(rows, classes)
+            results.append({"point": point, "means": means})
+            label = " ".join(f"{k}={v}" for k, v in point.items()) or "graph"
+            print(f"\n{label}")
+            print(f"  {'class':<13}" + "".join(f"{h:>9}" for h in HEAD))
+            for cls, m in means.items():
+                cells = "".join(f"{'-' if m[k] is None else format(m[k], '.2f'):>9}" for k in KEYS)
+                print(f"  {cls + ' (' + str(m['n']) + ')':<13}{cells}", flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1, default=lambda v: None if v != v else v))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
