@@ -1,5 +1,5 @@
-"""Maps ``blocks/`` to the package ``flowears.blocks`` (no top-level ``blocks`` module), and builds the one C
-kernel (the localizer's off-grid refinement, optional: without a compiler the numpy path runs)."""
+"""Maps ``blocks/`` to the package ``flowears.blocks`` (no top-level ``blocks`` module), and builds the block
+library's C kernels (``flowears.blocks._native``; optional: without a compiler the numpy paths run)."""
 
 from setuptools import Extension, find_packages, setup
 
@@ -8,7 +8,7 @@ packages += ["flowears.blocks"] + [f"flowears.blocks.{p}" for p in find_packages
 package_dir = {"flowears": "flowears", "flowears.blocks": "blocks"}
 
 # -ffp-contract=off: no fused multiply-adds, so the kernel rounds as numpy does (the same bits; tests compare)
-refine = Extension("flowears.blocks.loc._refine", ["blocks/loc/_refine.c"], optional=True,
-                   extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"])
+native = Extension("flowears.blocks._native", ["blocks/_native.c", "blocks/loc/_refine.c", "blocks/sep/_average.c"],
+                   optional=True, extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"])
 
-setup(packages=packages, package_dir=package_dir, ext_modules=[refine])
+setup(packages=packages, package_dir=package_dir, ext_modules=[native])

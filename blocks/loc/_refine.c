@@ -3,12 +3,12 @@
  * Every value is the float64 operation of the numpy path, in the same order (the comments name the numpy
  * function each piece reproduces), so both give the same bits: built with -ffp-contract=off (no fused
  * multiply-adds) and without -ffast-math, every +, -, *, / and sqrt rounds as numpy's do, and hypot and
- * floor are libm's, as numpy's.  Called through ctypes (blocks/loc/compiled.py); the module init below
- * only makes the shared library importable by setuptools' build.
+ * floor are libm's, as numpy's.  Called through ctypes (blocks/loc/compiled.py), from the library
+ * flowears.blocks._native (blocks/native.py).
  */
-#include <Python.h>
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 
 /* numpy's pairwise sum of n <= 128 values (srp_phat.pair_sum): eight partial sums, a tree, then the rest */
@@ -366,8 +366,3 @@ int flowears_fine_search(const float *r, int64_t frames, int64_t pairs_n, int64_
     free(vals);
     return 0;
 }
-
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_refine", "flowears_refine(), called through ctypes",
-                                    -1, NULL};
-
-PyMODINIT_FUNC PyInit__refine(void) { return PyModule_Create(&module); }

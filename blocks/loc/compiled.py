@@ -10,51 +10,19 @@ bits (tests/blocks/loc compare them) and a frame's result never depends on the b
 bounds (numpy's frame-minor tables are faster than a frame-by-frame loop from 4 frames on) and the order in
 which the cells are visited (``argpartition`` and a stable ``argsort``, ties included) stay numpy's.
 
-Why C and not numba: importing numba and loading its cached code costs about 1 CPU-second in every
-process, half of what ManyEars C spends on a whole 10 s recording; the C library loads in a millisecond.
-It is built by ``pip install -e .`` (setup.py; optional: without a compiler the numpy path runs, as it
-does with ``FLOWEARS_NATIVE=0`` in the environment).
+The library and why it is C: :mod:`flowears.blocks.native`.
 """
 
 from __future__ import annotations
 
-import ctypes
-import importlib.util
-import os
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
+from flowears.blocks.native import check as _check
+from flowears.blocks.native import library
+
 MAX_PAIRS = 128  # numpy sums more than 128 values by recursive halving, which the kernel does not reproduce
-
-_P = ctypes.c_void_p
-_I = ctypes.c_int64
-
-
-@lru_cache(maxsize=1)
-def library() -> ctypes.CDLL | None:
-    """The kernels (ctypes), or ``None`` when they are not built or ``FLOWEARS_NATIVE=0``."""
-    if os.environ.get("FLOWEARS_NATIVE", "1") == "0":
-        return None
-    spec = importlib.util.find_spec(f"{__package__}._refine")
-    if spec is None or not spec.origin:
-        return None
-    try:
-        lib = ctypes.CDLL(spec.origin)
-    except OSError:
-        return None
-    for name, args in (("flowears_refine", [_P, _I, _I, _I, _P, ctypes.c_int, _P, _P, _P, _I, _P, _P, _I, _P, _P]),
-                       ("flowears_fine_search", [_P, _I, _I, _I, _P, _I, _P, _I, _I, _P, _P, _P, _I, _P])):
-        fn = getattr(lib, name)
-        fn.restype = ctypes.c_int
-        fn.argtypes = args
-    return lib
-
-
-def _check(status: int) -> None:
-    if status != 0:
-        raise MemoryError("a localization kernel could not allocate its scratch")
 
 
 def available() -> bool:
@@ -155,4 +123,4 @@ def _static(tables: Any) -> tuple:
     return got[:6]
 
 
-__all__ = ["refine", "fine_search", "available", "library", "MAX_PAIRS"]
+__all__ = ["refine", "fine_search", "available", "MAX_PAIRS"]

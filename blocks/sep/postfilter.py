@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from flowears.block import Block, RunContext, StreamMeta
+from flowears.blocks import native
 from flowears.blocks.sep.steering import check_stream, slot_runs
 from flowears.params import Param
 from flowears.ports import In, Out, Power, SourcePower, SourceSpectra, Tracks
@@ -112,9 +113,19 @@ def symmetric_average(x: np.ndarray, h: np.ndarray) -> np.ndarray:
 
     The same double-precision operations in ndimage's order (the centre tap, then each pair of
     mirror-image taps from the outermost in), without importing scipy.ndimage (a sixth of a second) for
-    it.  ``h`` is shorter than twice the last axis of ``x``.
+    it: in C where the block library's kernels are built (``blocks/sep/_average.c``), else in numpy (three
+    calls per tap).  ``x`` is float32; ``h`` is float32 and shorter than twice the last axis of ``x``.
     """
     half, k = h.size // 2, x.shape[-1]
+    lib = native.library()
+    if lib is not None:
+        x32 = np.ascontiguousarray(x, dtype=np.float32)
+        h32 = np.ascontiguousarray(h, dtype=np.float32)
+        out = np.empty(x32.shape, np.float32)
+        if x32.size:
+            native.check(lib.flowears_symmetric_average(x32.ctypes.data, x32.size // k, k, h32.ctypes.data, half,
+                                                        out.ctypes.data))
+        return out
     w = h.astype(np.float64)
     xd = np.pad(x.astype(np.float64), [(0, 0)] * (x.ndim - 1) + [(half, half)], mode="reflect")
     out = xd[..., half:half + k] * w[half]

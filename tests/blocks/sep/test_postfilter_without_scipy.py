@@ -5,6 +5,7 @@ import pytest
 import scipy.special
 from scipy.ndimage import convolve1d
 
+from flowears.blocks import native
 from flowears.blocks.sep.postfilter import HalfExp1, half_exp1_table, hann_weights, smooth, symmetric_average
 
 
@@ -18,9 +19,15 @@ def test_shipped_table_is_scipys() -> None:
     assert other.f.shape == (1024,) and other.last == 1023
 
 
+@pytest.mark.parametrize("kernel", ["C", "numpy"])
 @pytest.mark.parametrize("length", [5, 31, 63, 255])
 @pytest.mark.parametrize("shape", [(1, 513), (3, 4, 513), (2, 129), (12, 1025)])
-def test_symmetric_average_is_convolve1d(length: int, shape: tuple[int, ...]) -> None:
+def test_symmetric_average_is_convolve1d(length: int, shape: tuple[int, ...], kernel: str,
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    if kernel == "numpy":
+        monkeypatch.setattr(native, "library", lambda: None)
+    elif native.library() is None:
+        pytest.skip("the C kernels are not built (pip install -e .)")
     h = hann_weights(length)
     if length // 2 >= shape[-1]:
         pytest.skip("the filter is longer than the spectrum: smooth() hands it to scipy")

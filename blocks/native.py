@@ -1,0 +1,55 @@
+"""The block library's C kernels (``flowears.blocks._native``), loaded through ctypes.
+
+One shared library built by ``pip install -e .`` (setup.py) from ``blocks/_native.c``, ``blocks/loc/_refine.c``
+and ``blocks/sep/_average.c``; optional: without a compiler every block runs its numpy path, as it does with
+``FLOWEARS_NATIVE=0`` in the environment.  Each kernel reproduces a numpy function's operations in their
+order (built without fused multiply-adds), so both paths give the same bits; the tests compare them.  ctypes
+and not numba: importing numba and loading its cached code costs about 1 CPU-second in every process, half
+of what ManyEars C spends on a whole 10 s recording; this library loads in a millisecond.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import os
+from functools import lru_cache
+
+_P = ctypes.c_void_p
+_I = ctypes.c_int64
+
+# each kernel's arguments: pointers (numpy arrays' .ctypes.data) and 64-bit integers; every kernel returns 0,
+# or -1 when it could not allocate its scratch
+SIGNATURES = {
+    "flowears_refine": [_P, _I, _I, _I, _P, ctypes.c_int, _P, _P, _P, _I, _P, _P, _I, _P, _P],
+    "flowears_fine_search": [_P, _I, _I, _I, _P, _I, _P, _I, _I, _P, _P, _P, _I, _P],
+    "flowears_symmetric_average": [_P, _I, _I, _P, _I, _P],
+}
+
+
+@lru_cache(maxsize=1)
+def library() -> ctypes.CDLL | None:
+    """The kernels, or ``None`` when they are not built or ``FLOWEARS_NATIVE=0``."""
+    if os.environ.get("FLOWEARS_NATIVE", "1") == "0":
+        return None
+    spec = importlib.util.find_spec("flowears.blocks._native")
+    if spec is None or not spec.origin:
+        return None
+    try:
+        lib = ctypes.CDLL(spec.origin)
+    except OSError:
+        return None
+    for name, args in SIGNATURES.items():
+        fn = getattr(lib, name)
+        fn.restype = ctypes.c_int
+        fn.argtypes = args
+    return lib
+
+
+def check(status: int) -> None:
+    """Raise if a kernel could not allocate its scratch."""
+    if status != 0:
+        raise MemoryError("a C kernel of the block library could not allocate its scratch")
+
+
+__all__ = ["library", "check", "SIGNATURES"]
