@@ -16,7 +16,8 @@ machine is shared: absolute times move with its load, ratios much less); the tab
 and its range.  Also measured: ``flowears check graphs/manyears.yaml`` (CPU) and how long after its start a
 live-path run writes its first line of ``tracks.jsonl`` (wall time).
 
-``--soak MINUTES`` adds a live run through a JACK dummy server (``benchmarks/soak_live.py``, 8 channels).
+``--soak MINUTES`` adds a live run at batch 1 through a JACK dummy server (``benchmarks/soak_live.py``, the
+16-microphone uma16, one process).
 A benchmark, not a test: CI does not build ManyEars C.
 """
 
@@ -219,8 +220,8 @@ def main() -> None:
                   f"({min(first_line[tree]):.2f}–{max(first_line[tree]):.2f})")
     if ns.soak:
         cmd = [sys.executable, str(ROOT / "benchmarks" / "soak_live.py"), "--minutes", str(ns.soak),
-               "--processes", "1"]
-        print(f"\nlive soak ({ns.soak:g} min, JACK dummy server, 8 channels, one process):")
+               "--processes", "1", "--array", "uma16"]
+        print(f"\nlive soak ({ns.soak:g} min, JACK dummy server, 16 microphones, one process):", flush=True)
         subprocess.run(cmd, check=False)
 
 

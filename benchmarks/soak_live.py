@@ -1,15 +1,19 @@
 """A long live run: a scene's mixture looped into the ManyEars graph through a JACK server, for minutes.
 
-Run: ``python benchmarks/soak_live.py --minutes 10 [--processes 2] [--scene tests/scenes/static.yaml]``.
+Run: ``python benchmarks/soak_live.py --minutes 10 [--processes 2] [--scene tests/scenes/static.yaml]
+[--array uma16]``.
 
 Starts ``jackd`` on the dummy driver (48 kHz, 512-frame periods, 8 in / 8 out; no sound card), plays the
 scene's simulated mixture in a loop from a JACK client of this script, and runs ``graphs/manyears.yaml`` live
 from ``profile:jack_dummy8`` for the given time.  Every ``--every`` seconds it samples the process's resident
 memory; at the end it prints the live report (real-time factor, per-hop processing median and 99th
 percentile, latency, overflows, dropped frames), the memory at start and end, the ids tracked, and checks
-that every output file is complete.  The server and the player run in this script's process and the graph
-in a child process of its own, so that ``--processes`` can fork pipeline stages there (the memory is then
-sampled only at the start and the end: a sampling thread would keep the run from forking).
+that every output file is complete.  With ``--array`` (another array file than the scene's cube8, e.g. the
+16-microphone uma16) the scene is simulated for that array, the server gets as many ports as it has
+microphones, and the graph reads the server's ``system`` device with that many channels.  The server and
+the player run in this script's process and the graph in a child process of its own, so that
+``--processes`` can fork pipeline stages there (the memory is then sampled only at the start and the end:
+a sampling thread would keep the run from forking).
 """
 
 from __future__ import annotations
@@ -38,10 +42,11 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
-def start_jackd(name: str) -> subprocess.Popen:
+def start_jackd(name: str, channels: int = 8) -> subprocess.Popen:
     env = dict(os.environ, JACK_NO_AUDIO_RESERVATION="1")
     proc = subprocess.Popen(["jackd", "-n", name, "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "512",
-                             "-C", "8", "-P", "8"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                             "-C", str(channels), "-P", str(channels)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
     ok = subprocess.run(["jack_wait", "-s", name, "-w", "-t", "10"], env=env, capture_output=True, text=True)
     if ok.returncode != 0 or proc.poll() is not None:
         proc.kill()
@@ -68,9 +73,13 @@ def run_child(ns: argparse.Namespace) -> None:
     try:
         if ns.processes in (None, 1):  # a sampling thread would keep a staged run from forking
             threading.Thread(target=sample, daemon=True).start()
-        result = flowears.run(ROOT / "graphs" / "manyears.yaml", args={"input": "profile:jack_dummy8"},
-                              output_dir=out, stream=report, processes=ns.processes,
-                              max_frames=int(ns.minutes * 60 * 48000 / 512))
+        if ns.array == "cube8":
+            args, sets = {"input": "profile:jack_dummy8"}, {}
+        else:  # the server's system device, as many channels as the array has microphones
+            args = {"input": "device:system@jack", "array": ns.array}
+            sets = {"src.device_options": {"channels": ns.channels}}
+        result = flowears.run(ROOT / "graphs" / "manyears.yaml", args=args, sets=sets, output_dir=out,
+                              stream=report, processes=ns.processes, max_frames=int(ns.minutes * 60 * 48000 / 512))
     finally:
         done.set()
     memory.append((time.perf_counter() - t0, rss_mb()))
@@ -86,6 +95,8 @@ def main() -> None:
     parser.add_argument("--processes", type=int, default=None)
     parser.add_argument("--every", type=float, default=10.0, help="seconds between memory samples")
     parser.add_argument("--out", default=None, help="output folder (default: a temporary one)")
+    parser.add_argument("--array", default="cube8", help="array of the run (the scene is simulated for it)")
+    parser.add_argument("--channels", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     ns = parser.parse_args()
     if ns.child:
@@ -94,18 +105,25 @@ def main() -> None:
 
     from flowears.evaluate.regression import simulated
 
-    mixture, _ = sf.read(simulated(ns.scene) / "mixture.wav", dtype="float32")
+    out = Path(ns.out or tempfile.mkdtemp(prefix="flowears-soak-"))
+    scene = Path(ns.scene)
+    if ns.array != "cube8":
+        text = scene.read_text()
+        scene = out.parent / f"{out.name}_{ns.array}.yaml"
+        scene.write_text(text.replace("file: cube8", f"file: {ns.array}", 1))
+    mixture, _ = sf.read(simulated(scene) / "mixture.wav", dtype="float32")
+    ns.channels = mixture.shape[1]
     name = f"flowears-soak-{os.getpid()}"
     os.environ.update(JACK_DEFAULT_SERVER=name, JACK_NO_START_SERVER="1", JACK_NO_AUDIO_RESERVATION="1")
-    out = Path(ns.out or tempfile.mkdtemp(prefix="flowears-soak-"))
-    server = start_jackd(name)
+    server = start_jackd(name, ns.channels)
     try:
         from scenarios import Player
 
         player = Player(mixture)
         try:
             cmd = [sys.executable, __file__, "--child", "--minutes", str(ns.minutes), "--every", str(ns.every),
-                   "--out", str(out)] + (["--processes", str(ns.processes)] if ns.processes else [])
+                   "--out", str(out), "--array", ns.array, "--channels", str(ns.channels)] + (
+                ["--processes", str(ns.processes)] if ns.processes else [])
             child = subprocess.run(cmd, capture_output=True, text=True)
         finally:
             player.close()
