@@ -9,6 +9,6 @@ package_dir = {"flowears": "flowears", "flowears.blocks": "blocks"}
 
 # -ffp-contract=off: no fused multiply-adds, so the kernel rounds as numpy does (the same bits; tests compare)
 native = Extension("flowears.blocks._native", ["blocks/_native.c", "blocks/loc/_refine.c", "blocks/sep/_average.c"],
-                   optional=True, extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"])
+                   optional=True, extra_compile_args=["-O3", "-ffp-contract=off", "-fno-fast-math"])
 
 setup(packages=packages, package_dir=package_dir, ext_modules=[native])

@@ -366,3 +366,70 @@ int flowears_fine_search(const float *r, int64_t frames, int64_t pairs_n, int64_
     free(vals);
     return 0;
 }
+
+/* ---------------------------------------------------------------- removal of a found source (CLEAN) */
+
+/* srp_phat.remove_source after the microphones' cosines and sines (numpy's float32 cos and sin, which libm
+   does not reproduce): per frame t and bin k, the pairs' c = cos(w tau_ij) and s = sin(w tau_ij) as
+   srp_phat.pair_products forms them, the steered cross-spectrum mean_p(cr c - ci s) (numpy's mean over
+   the leading axis: a sequential sum, then / P), floored at 0, capped by the source's share of the mean
+   weight, and cr -= c amp, ci += s amp, in place.  cr, ci (P, T, Kb); cm, sm (M, T, Kb); mean_mag (T, Kb);
+   total, energy (T,).  Every operation float32, as numpy's (numpy's maximum and minimum: NaN wins). */
+int flowears_clean(float *cr, float *ci, const float *cm, const float *sm, const float *mean_mag,
+                   const float *total, const float *energy, const int64_t *pairs, int64_t pairs_n, int64_t frames,
+                   int64_t bins, float eps)
+{
+    float *c = (float *)malloc(sizeof(float) * (size_t)(2 * pairs_n * bins));
+    float *amp = (float *)malloc(sizeof(float) * (size_t)bins);
+    if (!c || !amp) { free(c); free(amp); return -1; }
+    float *sn = c + pairs_n * bins;
+    int64_t tk = frames * bins;
+    for (int64_t t = 0; t < frames; t++) {
+        for (int64_t p = 0; p < pairs_n; p++) {
+            const float *ci_ = cm + pairs[2 * p] * tk + t * bins, *si_ = sm + pairs[2 * p] * tk + t * bins;
+            const float *cj = cm + pairs[2 * p + 1] * tk + t * bins, *sj = sm + pairs[2 * p + 1] * tk + t * bins;
+            float *cp = c + p * bins, *sp = sn + p * bins;
+            for (int64_t k = 0; k < bins; k++) {
+                float a = sj[k] * si_[k];
+                a += cj[k] * ci_[k];
+                cp[k] = a;
+                float b = sj[k] * ci_[k];
+                b -= cj[k] * si_[k];
+                sp[k] = b;
+            }
+        }
+        for (int64_t k = 0; k < bins; k++) amp[k] = 0.0f;
+        for (int64_t p = 0; p < pairs_n; p++) {
+            const float *rr = cr + p * tk + t * bins, *ii = ci + p * tk + t * bins;
+            const float *cp = c + p * bins, *sp = sn + p * bins;
+            for (int64_t k = 0; k < bins; k++) {
+                float prod = rr[k] * cp[k];
+                prod -= ii[k] * sp[k];
+                amp[k] = p == 0 ? prod : amp[k] + prod;
+            }
+        }
+        float e = energy[t];
+        e = (e >= 0.0f || e != e) ? e : 0.0f;
+        float scale = e * (float)bins;
+        float tot = total[t];
+        tot = (tot >= eps || tot != tot) ? tot : eps;
+        float ratio = scale / tot;
+        for (int64_t k = 0; k < bins; k++) {
+            float steered = amp[k] / (float)pairs_n;
+            steered = (steered >= 0.0f || steered != steered) ? steered : 0.0f;
+            float share = mean_mag[t * bins + k] * ratio;
+            amp[k] = (steered <= share || steered != steered) ? steered : share;
+        }
+        for (int64_t p = 0; p < pairs_n; p++) {
+            float *rr = cr + p * tk + t * bins, *ii = ci + p * tk + t * bins;
+            const float *cp = c + p * bins, *sp = sn + p * bins;
+            for (int64_t k = 0; k < bins; k++) {
+                rr[k] -= cp[k] * amp[k];
+                ii[k] += sp[k] * amp[k];
+            }
+        }
+    }
+    free(c);
+    free(amp);
+    return 0;
+}

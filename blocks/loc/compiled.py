@@ -89,6 +89,32 @@ def fine_search(r: np.ndarray, tables: Any, bound: np.ndarray, order: np.ndarray
     return out
 
 
+def clean(cross: np.ndarray, cm: np.ndarray, sm: np.ndarray, weight_mean: tuple[np.ndarray, np.ndarray],
+          energy: np.ndarray, tables: Any, eps: float) -> bool:
+    """The rest of :func:`srp_phat.remove_source` after the microphones' cosines and sines, compiled, in place.
+
+    ``cross`` is ``(3, P, T, Kb)`` float32 (its real and imaginary parts are updated), ``cm`` and ``sm`` the
+    ``(M, T, Kb)`` float32 cosines and sines of the microphones' phases, ``weight_mean`` the mean weight
+    ``(T, Kb)`` and its sum ``(T, 1)``, ``energy`` ``(T,)``.  False (nothing done) when the kernel is not
+    available: the caller then runs the numpy path.
+    """
+    lib = library()
+    if lib is None or not cross.flags.c_contiguous or cross.dtype != np.float32:
+        return False
+    _, p, t, kb = cross.shape
+    cm = np.ascontiguousarray(cm, dtype=np.float32)
+    sm = np.ascontiguousarray(sm, dtype=np.float32)
+    mean_mag = np.ascontiguousarray(weight_mean[0], dtype=np.float32)
+    total = np.ascontiguousarray(weight_mean[1], dtype=np.float32)
+    energy = np.ascontiguousarray(energy, dtype=np.float32)
+    if t:
+        pairs = _static(tables)[2]
+        _check(lib.flowears_clean(cross[0].ctypes.data, cross[1].ctypes.data, cm.ctypes.data, sm.ctypes.data,
+                                  mean_mag.ctypes.data, total.ctypes.data, energy.ctypes.data, pairs, p, t, kb,
+                                  eps))
+    return True
+
+
 def _search_static(tables: Any) -> tuple:
     """Addresses of the search's tables, contiguous and of the kernel's types (cached on the tables): the cells'
     members' lag indices and fractions, and the members."""
@@ -123,4 +149,4 @@ def _static(tables: Any) -> tuple:
     return got[:6]
 
 
-__all__ = ["refine", "fine_search", "available", "MAX_PAIRS"]
+__all__ = ["refine", "fine_search", "clean", "available", "MAX_PAIRS"]

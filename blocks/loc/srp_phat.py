@@ -998,6 +998,8 @@ def remove_source(cross: np.ndarray, u: np.ndarray, energy: np.ndarray, tables: 
     # microphone phases w u.p/c; a pair's is the difference, so only M (not P) sines and cosines are needed
     ph = (tables.mic_advances(u).T[:, :, None] * tables.omega[None, None, :]).astype(np.float32)
     cm, sm = np.cos(ph), np.sin(ph)                                     # (M, T, Kb)
+    if compiled.clean(cross, cm, sm, weight_mean, energy, tables, EPS):   # the rest in C, the same bits
+        return
     c = np.empty_like(cr)                                               # cos(w tau_ij), tau_ij = u.(p_j - p_i)/c
     s = np.empty_like(cr)                                               # sin(w tau_ij)
     c2, s2 = c.reshape(c.shape[0], -1), s.reshape(s.shape[0], -1)      # flat rows broadcast faster

@@ -68,6 +68,26 @@ def test_grid_search_bits_equal_numpy(name: str, fs: int, n: int, distance: floa
     np.testing.assert_array_equal(got, sp._branch_and_bound(r, tables, bound, order, candidates))
 
 
+@pytest.mark.parametrize("name,fs,n,distance", CASES)
+def test_removal_bits_equal_numpy(name: str, fs: int, n: int, distance: float | None,
+                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    pos = positions(name)
+    tables = sp.make_tables(pos, fs, n, Band(f_high=6000), SearchGrid(), NearField(source_distance=distance))
+    x, w = frames(pos, fs, n, 20, 4)
+    x[2] = 0                                   # a silent frame: no weight at all
+    cross = sp.cross_spectra(sp.weighted_phat(x, w, tables.bins), tables)
+    weight_mean = sp.mean_weights(cross[2])
+    u, e = sp.search(sp.correlations(cross[0], cross[1], tables), tables)
+    e[5] = -1.0                                # a negative energy removes nothing
+    native = cross.copy()
+    sp.remove_source(native, u, e, tables, weight_mean)
+    monkeypatch.setattr(compiled, "clean", lambda *args, **kwargs: False)
+    plain = cross.copy()
+    sp.remove_source(plain, u, e, tables, weight_mean)
+    np.testing.assert_array_equal(native, plain)
+    assert not np.array_equal(native, cross)
+
+
 def test_block_outputs_equal_with_and_without_the_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
     arr = MicArray.from_param("cube8")
     x, w = frames(arr.positions, 48000, 1024, 12, 5)
@@ -76,6 +96,7 @@ def test_block_outputs_equal_with_and_without_the_kernel(monkeypatch: pytest.Mon
     native = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=1)["potentials"]
     for name in ("refine", "fine_search"):
         monkeypatch.setattr(compiled, name, lambda *args, **kwargs: None)
+    monkeypatch.setattr(compiled, "clean", lambda *args, **kwargs: False)
     plain = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=5)["potentials"]
     np.testing.assert_array_equal(native, plain)
 
