@@ -90,10 +90,10 @@ def first_track_line(command: list[str], tracks: Path, tree: Path = ROOT, timeou
         proc.wait()
 
 
-def build_manyears(build: Path, git_dir: Path) -> Path:
-    if not BUILD_SCRIPT.is_file():
-        raise SystemExit(f"bench_peers: no build script at {BUILD_SCRIPT}")
-    subprocess.run(["bash", str(BUILD_SCRIPT), str(build), str(git_dir)], check=True)
+def build_manyears(build: Path, git_dir: Path, script: Path) -> Path:
+    if not script.is_file():
+        raise SystemExit(f"bench_peers: no build script at {script} (--build-script)")
+    subprocess.run(["bash", str(script), str(build), str(git_dir)], check=True)
     return build / "me_harness"
 
 
@@ -164,6 +164,8 @@ def main() -> None:
     parser.add_argument("--manyears-git", required=True, type=Path, help="git dir of the ManyEars source")
     parser.add_argument("--build", type=Path, default=Path(tempfile.gettempdir()) / "flowears-peers",
                         help="where ManyEars C is built (outside the repository)")
+    parser.add_argument("--build-script", type=Path, default=BUILD_SCRIPT,
+                        help="ManyEars C's build script (default: ../shared/bench/peers/build_manyears.sh)")
     parser.add_argument("--scene", type=Path, default=ROOT / "tests" / "scenes" / "static.yaml")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--baseline", type=Path, default=None,
@@ -174,7 +176,7 @@ def main() -> None:
     ns = parser.parse_args()
     if ROOT in ns.build.resolve().parents or ns.build.resolve() == ROOT:
         raise SystemExit("bench_peers: build ManyEars C outside the repository (--build)")
-    harness = build_manyears(ns.build, ns.manyears_git)
+    harness = build_manyears(ns.build, ns.manyears_git, ns.build_script)
     with tempfile.TemporaryDirectory(prefix="flowears-peers-") as tmp:
         work = Path(tmp)
         t0 = time.perf_counter()
