@@ -1,16 +1,19 @@
 """What the browser monitor costs the run: CPU seconds of the flowears process, side by side.
 
-Each configuration runs the standard graph on the 10 s demo in one process (the monitor's own mode), as a
-child process whose CPU time (user + system, from ``wait4``) is the run's, server thread included; the
-browser's CPU is its own and not counted.  Two figures: the whole process (imports, loading, the
-run), and the run itself, from the moment the run says it starts (after loading, checking and, with
-``--monitor``, the server's start and aiohttp's import) to the end.
+Each configuration runs the standard graph on the demo played three times (30 s) in one process (the
+monitor's own mode), as a child process whose CPU time (user + system, from ``wait4``) is the run's,
+server thread included; the browser's CPU is its own and not counted.  Two figures: the whole process
+(imports, loading, the run), and the run itself, from the moment the run says it starts (after
+loading, checking and, with ``--monitor``, the server's start and aiohttp's import) to the end.  The
+differences are small next to what other work on the machine does to CPU times, so the monitor's own
+CPU is also read from ``run.json`` (``monitor``: the server thread's CPU time and the run thread's
+time in the hub), and its share of the run's CPU printed.
 
 - paced (real time, as when someone watches): without the monitor; with ``--monitor`` and no page open;
   with a page open (10 updates a second); with a page open listening to a source;
 - as fast as it goes: without the monitor; with ``--monitor`` and no page open.
 
-    python benchmarks/bench_monitor.py [--repeat 3]
+    python benchmarks/bench_monitor.py [--repeat 3] [--times 3]
 
 Prints a Markdown table (median of the repeats) for docs/monitor.md.
 """
@@ -18,8 +21,10 @@ Prints a Markdown table (median of the repeats) for docs/monitor.md.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -27,6 +32,8 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 URL = re.compile(r"monitor: (http://\S+)")
@@ -38,8 +45,25 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def run_once(extra: list[str], page: str | None, browser) -> tuple[float, float, float]:
-    """Whole-process CPU, the run's CPU and wall seconds of one run; ``page``: None, "watch" or "listen"."""
+def long_input(folder: Path, times: int) -> Path:
+    """The demo's recording played ``times`` times in a row, as a WAV in ``folder`` (a longer watch)."""
+    import soundfile as sf
+
+    with tempfile.TemporaryDirectory() as out:
+        subprocess.run([sys.executable, "-m", "flowears.cli", "run", "graphs/manyears.yaml", "-o", out, "-q",
+                        "--seconds", "0.1"], cwd=ROOT, check=True)
+        demo = json.loads((Path(out) / "run.json").read_text())["input"]
+    x, rate = sf.read(demo, dtype="float32")
+    path = folder / f"demo_x{times}.wav"
+    sf.write(path, np.tile(x, (times, 1)), rate, subtype="FLOAT")
+    return path
+
+
+def run_once(extra: list[str], page: str | None, browser) -> tuple[float, float, float, float]:
+    """Whole-process CPU, the run's CPU, wall seconds and the monitor's own CPU (run.json) of one run.
+
+    ``page``: None, "watch" or "listen".
+    """
     with tempfile.TemporaryDirectory() as out:
         argv = [sys.executable, "-m", "flowears.cli", "run", "graphs/manyears.yaml", "-o", out,
                 "--processes", "1", *extra]
@@ -81,14 +105,20 @@ def run_once(extra: list[str], page: str | None, browser) -> tuple[float, float,
         if status != 0 or at_start is None:
             raise RuntimeError("run failed:\n" + "".join(lines))
         total = usage.ru_utime + usage.ru_stime
-        return total, total - at_start, wall
+        cost = json.loads((Path(out) / "run.json").read_text()).get("monitor")
+        own = cost["server_cpu_seconds"] + cost["hub_cpu_seconds"] if cost else 0.0
+        return total, total - at_start, wall, own
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--times", type=int, default=3, help="how many times the demo plays in a row")
     ns = parser.parse_args()
     from playwright.sync_api import sync_playwright
+
+    folder = Path(tempfile.mkdtemp())
+    source = ["-a", f"input={long_input(folder, ns.times)}"]
 
     configs = [
         ("paced, no monitor", ["--pace"], None),
@@ -98,24 +128,28 @@ def main() -> int:
         ("full speed, no monitor", [], None),
         ("full speed, --monitor, no page", ["--monitor", "0"], None),
     ]
-    results: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _, _ in configs}
+    results: dict[str, list[tuple[float, float, float, float]]] = {name: [] for name, _, _ in configs}
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=[
             "--no-sandbox", "--disable-gpu", "--no-first-run", "--autoplay-policy=no-user-gesture-required"])
         run_once(["--seconds", "1"], None, browser)   # the demo's cache and the imports warm
         for _ in range(ns.repeat):                    # interleaved: a slow spell of the machine hits them all
             for name, extra, page in configs:
-                results[name].append(run_once(extra, page, browser))
+                results[name].append(run_once(source + extra, page, browser))
         browser.close()
-    print(f"| 10 s demo, one process, median of {ns.repeat} | process CPU s | run CPU s | run CPU vs no monitor "
-          f"| wall s |")
-    print("| --- | ---: | ---: | ---: | ---: |")
+    shutil.rmtree(folder)
+    print(f"| the demo {ns.times} times ({10 * ns.times} s), one process, median of {ns.repeat} | process CPU s "
+          f"| run CPU s | run CPU vs no monitor "
+          f"| monitor's own CPU s | its share of the run's CPU | wall s |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     base: dict[str, float] = {}
     for name, _, _ in configs:
-        total, run, wall = (statistics.median(r[i] for r in results[name]) for i in range(3))
+        total, run, wall, own = (statistics.median(r[i] for r in results[name]) for i in range(4))
         key = "paced" if name.startswith("paced") else "full"
         base.setdefault(key, run)
-        print(f"| {name} | {total:.2f} | {run:.2f} | {100 * (run / base[key] - 1):+.1f} % | {wall:.2f} |")
+        share = statistics.median(r[3] / r[1] for r in results[name])
+        print(f"| {name} | {total:.2f} | {run:.2f} | {100 * (run / base[key] - 1):+.1f} % | {own:.3f} | "
+              f"{100 * share:.1f} % | {wall:.2f} |")
     return 0
 
 

@@ -196,7 +196,9 @@ def execute_run(graph: str, args: dict[str, Any], sets: dict[str, Any], outdir: 
             raise
     finally:
         if server is not None:
-            stop_monitor(hub, server, status)
+            cost = stop_monitor(hub, server, status)
+            if status != "failed":
+                record.info["monitor"] = cost
     record.finished(result)
     if result.interrupted:
         return RunOutcome("interrupted", 128 + int(result.stop_signal), None, result, checked, tap_file)

@@ -9,6 +9,7 @@ connected a batch costs two small array copies and a deque append.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -67,6 +68,7 @@ class RunHub:
         self._listeners: dict[int, Listener] = {}
         self._next_state = 0.0
         self._cpu0 = (time.process_time(), time.perf_counter())
+        self.cpu_seconds = 0.0   # CPU time the run's thread spent here (batch_done), for run.json
         rate = self.streams.frame_rate or 1.0
         self._keep_frames = int(HISTORY_SECONDS * rate)
 
@@ -145,6 +147,10 @@ class RunHub:
                     raise KeyError(stream)
                 self._listeners[client] = Listener(stream, int(source))
 
+    def listening(self, client: int) -> bool:
+        """Whether ``client`` listens to a source (read without the lock: a hint, :meth:`take_audio` decides)."""
+        return client in self._listeners
+
     def take_audio(self, client: int) -> np.ndarray | None:
         """The samples of the listened source gathered since the last call (float32), or None."""
         with self.lock:
@@ -163,7 +169,10 @@ class RunHub:
             self.state = {**scheduler.run_state(), "status": "running", "cpu": 0.0}
 
     def batch_done(self, frame: int, n: int, outputs: dict[str, dict[str, np.ndarray]]) -> None:
+        t_cpu = time.thread_time()
         s = self.streams
+        if s.tracks is None and s.potentials is None and not self.clients:
+            return
         tracks = np.array(outputs[s.tracks[0]][s.tracks[1]]) if s.tracks else None
         pots = np.array(outputs[s.potentials[0]][s.potentials[1]]) if s.potentials else None
         now = time.perf_counter()
@@ -181,6 +190,7 @@ class RunHub:
             if state is not None:
                 self.state = state
             self.changed.notify_all()
+        self.cpu_seconds += time.thread_time() - t_cpu
 
     def run_ended(self, status: str) -> None:
         """The run is over (``status``: complete, interrupted, failed); the page is told."""
@@ -199,7 +209,8 @@ class RunHub:
         self._cpu0 = (cpu, now)
         state["status"] = "running"
         state["tuning_count"] = len(self.log.entries)
-        return state
+        # strict JSON as it is made (the server sends it ten times a second): no NaN or infinity
+        return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in state.items()}
 
     def _gather_audio(self, outputs: dict[str, dict[str, np.ndarray]]) -> None:
         """Each listened source's samples in this batch (its slot in each frame, found by its track id)."""

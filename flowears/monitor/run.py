@@ -38,9 +38,17 @@ def start_monitor(checked: Any, graph: str, sets: dict, host: str, port: int) ->
     return hub, server
 
 
-def stop_monitor(hub: RunHub, server: MonitorServer, status: str) -> None:
-    """Tell the pages how the run ended, give them a moment to hear it, and stop serving."""
+def stop_monitor(hub: RunHub, server: MonitorServer, status: str) -> dict:
+    """Tell the pages how the run ended, give them a moment to hear it, and stop serving.
+
+    Returns
+    -------
+    dict
+        What the monitor cost (``run.json``'s ``monitor``): CPU seconds of the server's thread and of the
+        run's thread in the hub, and the updates sent.
+    """
     hub.run_ended(status)
     if hub.clients:
         time.sleep(LINGER)
     server.stop()
+    return {**server.stats(), "hub_cpu_seconds": round(hub.cpu_seconds, 4)}

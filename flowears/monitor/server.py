@@ -9,9 +9,9 @@ Routes (all under the token):
 ``GET /``                 the page (``static/index.html``)
 ``GET /static/...``       its scripts, styles and the vendored uPlot
 ``GET /api/info``         graph, array, streams, tunable parameters (live) or the run's record (replay)
-``GET /ws``               WebSocket: an ``update`` message every 0.1 s (new frames, the run's state, the
-                          tuning log); binary messages are WAV chunks of the listened source; the page
-                          sends ``{"type": "listen", "stream": "postfiltered", "source": 4}``
+``GET /ws``               WebSocket: a binary update every 0.1 s (new frames, the run's state, the tuning
+                          log) and WAV chunks of the listened source (:mod:`.wire`); the page sends
+                          ``{"type": "listen", "stream": "postfiltered", "source": 4}``
 ``GET /api/params``       each tunable parameter's value as its block holds it now
 ``POST /api/tune``        ``{"block", "param", "value"}``: checked now, applied at the next frame boundary;
                           400 with the check's message when refused
@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import asyncio
 import hmac
-import io
 import itertools
 import json
 import secrets
+import socket
 import threading
-import wave
+import time
 from pathlib import Path
 from typing import Any
 
@@ -39,41 +39,12 @@ from aiohttp import WSMsgType, web
 from flowears.block import ParamProblems
 from flowears.monitor.hub import RunHub
 from flowears.monitor.overlay import OverlayError, overlay_text, read_overlay_text
+from flowears.monitor.wire import audio_message, frames_arrays, update_message
 from flowears.runinfo import strict_json
 
 STATIC = Path(__file__).parent / "static"
 UPDATE_PERIOD = 0.1      # seconds between updates sent to a page: 10 a second
 COOKIE = "flowears_token"
-
-
-def encode_frames(batches: list, since: int, streams: Any) -> list[list]:
-    """Frames from ``since`` on as the page reads them: ``[frame, t, tracks, potentials]`` each.
-
-    ``tracks`` holds ``[id, x, y, z, activity]`` of the occupied slots, ``potentials`` ``[x, y, z, energy,
-    probability]``; directions are unit vectors in the array's frame (4 decimals: 0.006 deg).
-    """
-    out: list[list] = []
-    for frame0, tracks, pots in batches:
-        t = tracks.shape[0] if tracks is not None else pots.shape[0]
-        lo = max(0, since - frame0)
-        tr = np.round(tracks[lo:], 4).tolist() if tracks is not None else [[]] * (t - lo)
-        po = np.round(pots[lo:], 5).tolist() if pots is not None else [[]] * (t - lo)
-        for i in range(t - lo):
-            f = frame0 + lo + i
-            out.append([f, round(streams.frame_time(f), 4), [r for r in tr[i] if r and r[0] >= 0], po[i]])
-    return out
-
-
-def wav_chunk(samples: np.ndarray, rate: float) -> bytes:
-    """``(n,)`` float samples as a complete 16-bit mono WAV file (the browser decodes each one)."""
-    pcm = (np.clip(samples, -1.0, 1.0) * 32767.0).astype("<i2")
-    buf = io.BytesIO()
-    with wave.open(buf, "wb") as w:
-        w.setnchannels(1)
-        w.setsampwidth(2)
-        w.setframerate(int(round(rate)))
-        w.writeframes(pcm.tobytes())
-    return buf.getvalue()
 
 
 def _json(data: Any, status: int = 200) -> web.Response:
@@ -109,10 +80,13 @@ class MonitorServer:
         self._runner: web.AppRunner | None = None
         self._sockets: set[web.WebSocketResponse] = set()
         self._ids = itertools.count(1)
+        self.updates = 0          # messages sent to pages
+        self.cpu_seconds = 0.0    # CPU time of the server's thread, known once it stopped
 
     @property
     def url(self) -> str:
-        host = self.host if self.host not in ("0.0.0.0", "::", "") else "127.0.0.1"
+        # on every interface: the machine's name, which a laptop on the robot's network can reach
+        host = self.host if self.host not in ("0.0.0.0", "::", "") else socket.gethostname()
         host = f"[{host}]" if ":" in host else host
         return f"http://{host}:{self.port}/?token={self.token}"
 
@@ -158,6 +132,11 @@ class MonitorServer:
             loop.run_forever()
         finally:
             loop.close()
+            self.cpu_seconds = time.thread_time()
+
+    def stats(self) -> dict[str, float | int]:
+        """What serving cost, for ``run.json``: CPU seconds of the server's thread and the updates sent."""
+        return {"server_cpu_seconds": round(self.cpu_seconds, 4), "updates_sent": self.updates}
 
     async def _start_site(self) -> None:
         app = web.Application(middlewares=[self._auth], client_max_size=1 << 20)
@@ -287,7 +266,9 @@ class MonitorServer:
 
     # ------------------------------------------------------------------ the WebSocket
     async def _ws(self, request: web.Request) -> web.StreamResponse:
-        ws = web.WebSocketResponse(heartbeat=20.0)
+        # no per-message compression: the updates are small, and deflating each costs CPU on the robot
+        # (and no heartbeat timer, re-armed at every message: an update every 0.1 s finds a dead page anyway)
+        ws = web.WebSocketResponse(compress=False)
         await ws.prepare(request)
         if not self.live:
             await ws.close()
@@ -321,20 +302,29 @@ class MonitorServer:
 
     async def _push(self, ws: web.WebSocketResponse, hub: RunHub, client: int) -> None:
         cursor, logged, refused, said_end = 0, 0, 0, False
-        rate = hub.streams.sample_rate or 1.0
+        streams = hub.streams
+        rate = streams.sample_rate or 1.0
+        slots = self._size(hub, streams.tracks)
+        count = self._size(hub, streams.potentials)
+        dt = streams.hop / rate
         while not ws.closed:
             done, batches = hub.frames_since(cursor)
-            frames = encode_frames(batches, cursor, hub.streams)
+            first, n, tracks, pots = frames_arrays(batches, cursor, slots, count)
             cursor = max(cursor, done)
+            header = {"type": "update", "state": hub.state,   # the hub keeps its state strict JSON
+                      "frames": {"first": first, "count": n, "S": slots, "Q": count, "t0": streams.t0, "dt": dt}}
             log, gone = hub.log.entries, hub.log.refused
-            message = {"type": "update", "frames": frames, "state": hub.state,
-                       "tuning": log[logged:], "refused": gone[refused:]}
-            logged, refused = len(log), len(gone)
+            if len(log) > logged or len(gone) > refused:
+                header.update(strict_json({"tuning": log[logged:], "refused": gone[refused:]}))
+                logged, refused = len(log), len(gone)
+            if not (np.isfinite(tracks).all() and np.isfinite(pots).all()):
+                tracks, pots = np.nan_to_num(tracks), np.nan_to_num(pots)   # never seen; the page draws numbers
             try:
-                await ws.send_str(json.dumps(strict_json(message), allow_nan=False))
-                audio = hub.take_audio(client)
+                await ws.send_bytes(update_message(header, tracks, pots))
+                self.updates += 1
+                audio = hub.take_audio(client) if hub.listening(client) else None
                 if audio is not None:
-                    await ws.send_bytes(wav_chunk(audio, rate))
+                    await ws.send_bytes(audio_message(audio, rate))
             except (ConnectionResetError, RuntimeError):
                 return
             if hub.ended:
@@ -342,3 +332,10 @@ class MonitorServer:
                     return
                 said_end = True   # one more round: the last frames and the final state
             await asyncio.sleep(UPDATE_PERIOD)
+
+    @staticmethod
+    def _size(hub: RunHub, key: tuple[str, str] | None) -> int:
+        """S or Q: the slots of the tracks port or the count of the potentials port (0 without one)."""
+        if key is None:
+            return 0
+        return int(hub.checked.out_specs[key[0]][key[1]].shape[0])

@@ -99,7 +99,9 @@ def test_a_parameter_that_sets_a_size_or_names_an_output_cannot_be_tunable():
 def test_the_library_marks_the_issue_parameters_tunable():
     checked = api.load(MANYEARS)
     tunable = {f"{b}.{p}" for b, block in checked.blocks.items() for p in block.tunable_params()}
-    assert set(TUNED) <= tunable
+    # every tunable parameter of the standard graph is in TUNED, so the test below checks its block's hook:
+    # a parameter made tunable (a tracker's, say) goes there with a value that is not its default
+    assert tunable == set(TUNED)
     # a bad cross-parameter value is refused with the block's own check
     with pytest.raises(ParamProblems, match=r"times mu must be at most 0\.375"):
         checked.blocks["sep"].check_tuning({"j1_weight": 10.0})

@@ -31,6 +31,34 @@ async function api(path, options = {}) {
 }
 
 // ------------------------------------------------------------------ frames and sources
+// The WebSocket's binary messages (flowears/monitor/wire.py): kind 1, an update: a JSON header, then the
+// frames' tracks (count, S, 5) and potentials (count, Q, 5) as float32; kind 2, a WAV chunk of audio.
+function readUpdate(buffer) {
+  const view = new DataView(buffer);
+  const n = view.getUint32(1, true);
+  const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 5, n)));
+  const f = header.frames, at = (5 + n + 3) & ~3;
+  const tracks = new Float32Array(buffer, at, f.count * f.S * 5);
+  const pots = new Float32Array(buffer, at + 4 * f.count * f.S * 5, f.count * f.Q * 5);
+  const round = (v, d) => Math.round(v * d) / d;
+  const frames = [];
+  for (let i = 0; i < f.count; i++) {
+    const tr = [], po = [];
+    for (let s = 0; s < f.S; s++) {
+      const o = (i * f.S + s) * 5;
+      if (tracks[o] >= 0) tr.push([Math.round(tracks[o]), tracks[o + 1], tracks[o + 2], tracks[o + 3], tracks[o + 4]]);
+    }
+    for (let q = 0; q < f.Q; q++) {
+      const o = (i * f.Q + q) * 5;
+      po.push([pots[o], pots[o + 1], pots[o + 2], pots[o + 3], pots[o + 4]]);
+    }
+    const frame = f.first + i;
+    frames.push([frame, round(f.t0 + frame * f.dt, 1e4), tr, po]);
+  }
+  header.frames = frames;
+  return header;
+}
+
 function addFrames(frames) {
   for (const fr of frames) {
     state.frames.push(fr);
@@ -345,16 +373,20 @@ function connect() {
   socket = new WebSocket(`${scheme}://${location.host}/ws?token=${encodeURIComponent(TOKEN)}`);
   socket.binaryType = "arraybuffer";
   socket.onmessage = (event) => {
-    if (typeof event.data !== "string") { playChunk(event.data); return; }
-    const msg = JSON.parse(event.data);
-    if (msg.type !== "update") { if (msg.error) message(msg.error, false); return; }
+    if (typeof event.data === "string") {   // an error about a request of ours
+      const msg = JSON.parse(event.data);
+      if (msg.error) message(msg.error, false);
+      return;
+    }
+    if (new Uint8Array(event.data, 0, 1)[0] === 2) { playChunk(event.data.slice(1)); return; }
+    const msg = readUpdate(event.data);
     addFrames(msg.frames);
     if (window.flowears.firstTrack === undefined && msg.state && msg.frames.some((f) => f[2].length)) {
       window.flowears.firstTrack = msg.state.elapsed;   // the run's time when the page first had a track
     }
     renderStatus(msg.state);
-    logTuning(msg.tuning);
-    for (const r of msg.refused) message(`refused at frame ${r.frame}: ${r.error}`, false);
+    logTuning(msg.tuning || []);
+    for (const r of msg.refused || []) message(`refused at frame ${r.frame}: ${r.error}`, false);
     state.ended = msg.state && msg.state.status && !["running", "starting"].includes(msg.state.status);
     redraw();
   };
