@@ -11,9 +11,11 @@ only what is missing), then this script reads ``results.csv`` and each run's ``e
 split and per scene class (``static``, ``moving``, ``crossing``, ``onoff``, ``many-talkers``,
 ``reverberant``, and each array), the scene count and the means of: detection, median localization error,
 ids per talker (distinct track ids matched to a talker, 1 is ideal), the share of a talker's matched
-time held by its main id, ghost seconds (time of tracks matched to no talker), SIR gain (scenes of two
-talkers or more: with one there is no interference) and STOI of the separated audio.  ``--markdown
-FILE`` also writes the tables.
+time held by its main id, IDF1 (identity F1, docs/evaluate.md), ghost seconds (time of tracks matched to
+no talker), SIR gain (scenes of two talkers or more: with one there is no interference), SDR gain
+(against the reverberant image) and STOI of the separated audio, and its STOI gain over the reference
+microphone.  ``--markdown FILE`` also writes the tables; ``--tables-only`` reads batch folders already
+there.
 """
 
 from __future__ import annotations
@@ -33,9 +35,12 @@ COLUMNS = [  # (key of a scene's row, heading, format)
     ("loc_error_median_deg", "median error (deg)", "{:.2f}"),
     ("ids_per_talker", "ids per talker", "{:.2f}"),
     ("main_id_share", "main id share", "{:.2f}"),
+    ("idf1", "IDF1", "{:.2f}"),
     ("false_track_s", "ghost s", "{:.2f}"),
     ("siri_reverb_db", "SIR gain (dB)", "{:.1f}"),
+    ("sdri_reverb_db", "SDR gain (dB)", "{:.1f}"),
     ("stoi", "STOI", "{:.2f}"),
+    ("stoi_improvement", "STOI gain", "{:+.2f}"),
 ]
 
 
@@ -108,6 +113,8 @@ def main() -> None:
     parser.add_argument("--graph", default=str(ROOT / "graphs" / "manyears.yaml"))
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--markdown", help="also write the tables to this file")
+    parser.add_argument("--tables-only", action="store_true",
+                        help="only read the batch folders already in --out (no run)")
     ns, extra = parser.parse_known_args()   # the rest goes to flowears batch (-a, --set, --no-audio...)
     texts = []
     for split in map(Path, ns.splits):
@@ -115,10 +122,11 @@ def main() -> None:
         out = Path(ns.out) / name
         cmd = [sys.executable, "-m", "flowears.cli", "batch", ns.graph, str(split / "suite.json"), "-o", str(out),
                *(["--workers", str(ns.workers)] if ns.workers else []), *extra]
-        print("$ " + " ".join(cmd[2:]), file=sys.stderr)
-        done = subprocess.run(cmd)
-        if done.returncode not in (0, 1):   # 1: some runs failed; they are rows of results.csv
-            raise SystemExit(f"flowears batch exited with {done.returncode}")
+        if not ns.tables_only:
+            print("$ " + " ".join(cmd[2:]), file=sys.stderr)
+            done = subprocess.run(cmd)
+            if done.returncode not in (0, 1):   # 1: some runs failed; they are rows of results.csv
+                raise SystemExit(f"flowears batch exited with {done.returncode}")
         texts.append(table(name, scene_rows(out)))
     text = "\n".join(texts)
     print(text)

@@ -146,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--classes", default="all,static,moving,crossing,onoff,many-talkers,reverberant")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--limit", type=int, help="only the first N scenes")
+    ap.add_argument("--only", help="only the scenes with one of these labels (comma-separated, e.g. cube8)")
     ap.add_argument("--json", type=Path, help="also write every point's class means to this file")
     args = ap.parse_args(argv)
 
@@ -165,6 +166,9 @@ def main(argv: list[str] | None = None) -> int:
         for row in csv.DictReader(f):
             if row.get("status") == "complete":
                 scenes.append((Path(row["run_dir"]), Path(row["input"]) / "truth.json", row["labels"].split()))
+    if args.only:
+        wanted = set(args.only.split(","))
+        scenes = [sc for sc in scenes if wanted.intersection(sc[2])]
     scenes = scenes[: args.limit] if args.limit else scenes
     classes = args.classes.split(",")
     results = []

@@ -31,28 +31,28 @@ blocks:
   # moving B 1.36 -> 0.93, moving A 1.30 -> 1.22; every floor kept.
   loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}", source_distance: "${source_distance}",
              f_high: "${f_high}"}
-  # delete_time 0.35 s (block default 0.5): a track without established evidence goes after 0.35 s without it;
-  # talkers' tracks still outlive sentence pauses (the allowance grows to delete_time_max with evidence), while
-  # the short tracks on reflections and reverberation tails, more confident with alpha_d 0.15, go sooner.
+  # The tracker's life-cycle times were chosen on the dev suite (suites/dev.yaml), on its scenes recorded with
+  # the 3-D arrays (cube8, manyears_robot8: 23 scenes; on the small planar boards directions are 20-40 deg off
+  # in elevation, which no tracker fixes, and there every score rewards showing nothing), by the identity F1
+  # of replays of their potentials (benchmarks/retrack.py, a grid of 12 points), and are reported on the test
+  # suite (docs/manyears.md, "One voice, one id"):
+  # confirm_time 0.1 s, delete_time 0.35 s, delete_time_max 0.5 s (block: 0.05, 0.5, 1.5): IDF1 0.58 ->
+  # 0.66, ghost tracks 3.4 -> 2.2 s a scene, ids per talker 1.38 -> 1.30, detection 0.85 -> 0.82. A deleted
+  # track comes back with its id, at once, when its talker is heard again where it may be by now (revival,
+  # on by default), so a short allowance costs no id; a new talker's 0.1 s of confirmation keeps most ghosts
+  # off. confirm_time 0.2 s scores the same IDF1 (0.662) with detection 0.75: a tie goes to the value
+  # nearest the block's.
+  # new_threshold: the block's (the paper's 0.5); 0.1 (the C library's cube demo, used before) gave IDF1 0.625.
+  # handover_separation 25 deg: a track quiet for delete_time next to a newly confirmed one goes at once (its
+  # talker walked there while silent); with neither it nor merging IDF1 is 0.616.
   # slots 12 (default 8): tentative tracks hold a slot for up to probation_time; at start-up (the noise estimate
   # still converging) or in a burst of reflections, 8 slots can all be taken when a talker starts.
   # still_motion: two motion models per track (IMM), the constant-velocity one and a still one that averages a
-  # standing talker's reverberant wander over about a second; moving talkers switch to the first. Measured on
-  # the five scenes it lowers every median error (hard 1.79 -> 1.15 deg, static 0.42 -> 0.23) and keeps every
-  # floor (docs/blocks/tracking.md, IMM).
-  # revive_time 3 s: a talker whose pause outlasts the track's allowance gets its id (and, with the IMM, its
-  # averaged position) back when heard again within 10 deg (docs/blocks/tracking.md, revival). Four sources:
-  # detection 0.91 -> 0.93 (worst talker 0.76 -> 0.85), id switches 7 -> 0; the other scenes barely move.
-  # handover_separation 25 deg: a track quiet for delete_time next to a newly confirmed one goes at once (its
-  # talker walked there while silent; a still track cannot follow). Moving A's longest false track 0.97 -> 0.53 s;
-  # nothing else changes on the five scenes (seeds 0 and 1).
-  # new_threshold 0.1 (block default: the paper's 0.5), the C library's cube demo (its robot demo: 0.3): with the
-  # priors of eq 18 and no track near, a potential starts a track from P_q 0.53 instead of 0.91 (the onset
-  # floors of tests/graphs were met with it; docs/blocks/tracking.md, life cycle).
-  # still_motion and model_switch_rate are the Kalman filter's; track.ParticleFilter accepts and ignores them
-  # (`flowears blocks track.ParticleFilter` says why).
-  track:    {type: track.Kalman, delete_time: 0.35, slots: 12, still_motion: [0.5, 0.005], revive_time: 3.0,
-             handover_separation: 25, new_threshold: 0.1}   # or track.ParticleFilter
+  # standing talker's reverberant wander over about a second; moving talkers switch to the first
+  # (docs/blocks/tracking.md, IMM). still_motion and model_switch_rate are the Kalman filter's;
+  # track.ParticleFilter accepts and ignores them (`flowears blocks track.ParticleFilter` says why).
+  track:    {type: track.Kalman, confirm_time: 0.1, delete_time: 0.35, delete_time_max: 0.5, slots: 12,
+             still_motion: [0.5, 0.005], handover_separation: 25}   # or track.ParticleFilter
   # the separator steers with the localizer's model (blocks/geometry.py): spherical waves from source_distance
   # metres from the microphones' centroid; or sep.Mvdr, sep.DelayAndSum (same lines). docs/blocks/separation.md.
   sep:      {type: sep.Gss, source_distance: "${source_distance}"}

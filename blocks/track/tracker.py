@@ -21,11 +21,11 @@ Ids start at 1 and are never reused within a run; a track keeps its slot for its
 Revival (``revive``): a confirmed track that is deleted is kept aside with its filter, which goes on
 predicting without observations, so that its uncertainty grows the way the motion model says a silent
 talker may move.  A new observation revives it when the deleted track's predicted density there is above
-the uniform density ``1 / 4 pi`` of a new talker anywhere: the new track starts from the old filter and,
-once confirmed, takes back its id and its evidence.  A talker who pauses keeps one id for as long as it
-can plausibly be where its track predicts; the deleted track does not appear on the output while it is
-away, and is forgotten when its density is below the uniform one everywhere (or after ``revive_time``).
-A new track that is not confirmed gives the old one back.
+the uniform density ``1 / 4 pi`` of a new talker anywhere: the new track starts from the old filter and
+takes back its id and its evidence at once (confirmation is for new talkers).  A talker who pauses keeps
+one id for as long as it can plausibly be where its track predicts; the deleted track does not appear on
+the output while it is away, and is forgotten when its density is below the uniform one everywhere (or
+after ``revive_time``).
 
 Merge (``merge``): two confirmed tracks whose states (direction and velocity) differ by less than their
 uncertainty allows (a 99 % chi-square test on the 6-D difference with the sum of their covariances) are
@@ -307,7 +307,10 @@ class TrackerCore:
         confirmed = []
         for k in range(len(ids)):
             if ids[k] < 0:
-                if seen[k] >= self.confirm_frames:
+                # a revival is confirmed at once: the revival test found a known talker likelier than a new one
+                # there, and the tentative period is for new talkers (on the dev suite's 3-D arrays: IDF1
+                # 0.643 -> 0.662, detection 0.78 -> 0.82)
+                if seen[k] >= self.confirm_frames or self.revive[k] is not None:
                     confirmed.append(k)
                     ghost = self.revive[k]
                     if ghost is None:
@@ -388,8 +391,6 @@ class TrackerCore:
                 if self.ids[k] >= 0:
                     self.ghosts.append(Ghost(self.ids[k], self.evident[k], self.frame, self.bank.snapshot(k),
                                              self.frame))
-                elif self.revive[k] is not None:      # not confirmed: the deleted track stays revivable
-                    self.ghosts.append(self.revive[k])
             self.ghosts.sort(key=lambda g: g.frame)
         self.bank.remove(np.array(keep, bool))
         for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet", "revive"):

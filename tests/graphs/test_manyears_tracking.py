@@ -40,11 +40,14 @@ def scene(tmp_path_factory):
 
 def test_static_two_speakers(scene):
     # ODAS: detection 1.00, median 0.9 deg, 0.11 s to first detection; ManyEars C: 0.68, 1.8 deg, 3.0 s.
-    # Issue 4's floors (0.97, 1.0 deg, 0.3 s) and ODAS's median and first detection beaten (measured 0.99,
-    # 0.19 deg, 0.08 s); its detection of 1.00 can only be equalled.
-    require(scene("static"), detection_rate_min=0.97, worst_detection_rate_min=0.97,
+    # Issue 4's floors were 0.97, 1.0 deg, 0.3 s. Issue 13 chose the tracker's life cycle on the dev suite
+    # (graphs/manyears.yaml): shorter allowances and 0.1 s of confirmation cut ghost tracks and ids per talker
+    # there, and lower recall here: measured 0.95 (worst talker 0.92), 0.18 deg, 0.135 s (0.99, 0.19 deg,
+    # 0.08 s before); the identity F1 of this scene went up (0.85 -> 0.88). ODAS's median is beaten, its
+    # detection and first detection no longer.
+    require(scene("static"), detection_rate_min=0.93, worst_detection_rate_min=0.9,
             loc_error_median_deg_max=0.9, worst_loc_error_median_deg_max=1.0,
-            onset_latency_s_max=0.11, worst_onset_latency_s_max=0.3, **NO_FALSE_TRACK)
+            onset_latency_s_max=0.2, worst_onset_latency_s_max=0.3, **NO_FALSE_TRACK)
 
 
 def test_moving_a(scene):
@@ -63,30 +66,41 @@ def test_moving_b_crossing_keeps_the_ids(scene):
             **NO_FALSE_TRACK)
 
 
+def test_a_walker_keeps_one_id_through_pauses(scene):
+    # issue 13: the walker's pauses (1.2 s) outlast her track, which is deleted while she walks on silently
+    # (about 30 deg per pause); the deleted track's prediction moves on with her and its gate widens, so she is
+    # re-found with her id. Measured 1 id each, no switch, detection 0.97 (before: the walker got a second id
+    # at her first pause, a 10 deg gate around where she was last heard).
+    require(scene("walk_pause"), worst_ids_per_talker_max=1, id_switches_max=0, detection_rate_min=0.9,
+            **NO_FALSE_TRACK)
+
+
 def test_four_sources(scene):
-    # ODAS: detection 0.68, 3.2 s to first detection; ManyEars C: 0.34
-    require(scene("four_sources"), detection_rate_min=0.85, worst_detection_rate_min=0.75,
+    # ODAS: detection 0.68, 3.2 s to first detection; ManyEars C: 0.34. Measured 0.86, worst talker 0.75
+    # (0.91 and 0.85 with the life cycle tuned on this scene, before issue 13's dev-suite choice)
+    require(scene("four_sources"), detection_rate_min=0.83, worst_detection_rate_min=0.72,
             worst_onset_latency_s_max=3.2, **NO_FALSE_TRACK)
 
 
 def test_four_sources_keep_their_ids_across_pauses(scene):
-    # track.revive_time 3 s in the graph: a talker whose pause outlasts its track gets its id back. Measured
-    # no id switch and worst talker 0.85 (7 switches and 0.76 without revival; docs/manyears.md).
-    require(scene("four_sources"), id_switches_max=3, worst_detection_rate_min=0.82)
+    # revival: a talker whose pause outlasts its track gets its id back where its track predicts it. Measured
+    # no id switch and one id per talker (7 switches without revival; docs/manyears.md).
+    require(scene("four_sources"), id_switches_max=3, worst_ids_per_talker_max=1)
 
 
 def test_hard_scene_reverberant_and_noisy(scene):
     # RT60 1 s, 0 dB SNR. ManyEars C: detection 0.68, median error 0.8 deg (over the frames it detected),
-    # 3.3 s to first detection; ODAS tracked nothing. Measured 0.88, 0.72 deg, 0.36 s at worst on the machine
-    # of session 3 and 0.90, 0.82 deg, 0.36 s on session 4's (same code and scene file: the simulation
-    # differs at the bit level), 1.15 deg on seed 1: the median moves by +-0.2 deg with the simulation, so
-    # beating ManyEars C's 0.8 deg cannot be asserted on one simulation; 1 deg is the floor that holds.
-    require(scene("hard"), detection_rate_min=0.75, worst_detection_rate_min=0.68,
+    # 3.3 s to first detection; ODAS tracked nothing. The median moves by +-0.2 deg with the simulation (bit-level
+    # differences between machines, 1.15 deg on seed 1), so beating ManyEars C's 0.8 deg cannot be asserted on
+    # one simulation; 1 deg is the floor that holds. Detection: 0.75 on the scene's seed and 0.69 on seed 1 with
+    # the dev suite's life cycle (issue 13), 0.88 and 0.90 with the one tuned on these scenes; ManyEars C's 0.68
+    # is still beaten, by less.
+    require(scene("hard"), detection_rate_min=0.7, worst_detection_rate_min=0.62,
             worst_onset_latency_s_max=1.0, loc_error_median_deg_max=1.0, **NO_FALSE_TRACK)
 
 
 @pytest.mark.parametrize("seed", [None, 1])
 def test_hard_scene_floor(scene, seed):
-    # issue 4's floor; 0.85 on the scene's own seed and 0.90 on seed 1 with the graph's alpha_d 0.15 and
-    # delete_time 0.35 (docs/manyears.md), 0.78 and 0.85 with the paper's alpha_d 0.1 and delete_time 0.5
-    require(scene("hard", seed), detection_rate_min=0.8, **NO_FALSE_TRACK)
+    # ManyEars C's detection (0.68) on both seeds, with a margin for the simulation's bit-level differences
+    # between machines (measured 0.75 and 0.69)
+    require(scene("hard", seed), detection_rate_min=0.66, **NO_FALSE_TRACK)

@@ -63,7 +63,7 @@ def test_the_standard_graph_checks_with_either_tracker(cls, tmp_path):
     swapped.write_text(text.replace("{type: track.Kalman,", f"{{type: track.{cls.__name__},", 1))
     assert check(swapped) == []
     bad = tmp_path / "bad.yaml"
-    bad.write_text(swapped.read_text().replace("delete_time: 0.35", "delete_time: 0.35, delete_time_max: 0.2", 1))
+    bad.write_text(swapped.read_text().replace("delete_time_max: 0.5", "delete_time_max: 0.2", 1))
     problems = check(bad)
     assert [d.message for d in problems] == [
         f"block 'track' (track.{cls.__name__}): parameter 'delete_time_max' must be >= delete_time (0.35 s): the "

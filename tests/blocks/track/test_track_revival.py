@@ -50,14 +50,19 @@ def _ids_before_after(out: np.ndarray, truth: np.ndarray) -> tuple[int, int]:
 def test_a_talker_back_after_a_long_pause_gets_its_id_back(make):
     # the pause (2.5 s) outlasts the longest allowance (delete_time_max 1.5 s), so the track is deleted
     truth, pot = _talk_pause_talk(2.5)
+    back = int(4.5 / FRAME_DT)
+    onset = {}
     for revive in (False, True):
         out = run(make(revival=Revival(revive=revive)), pot)
         before, after = _ids_before_after(out, truth)
         assert before >= 1 and after >= 1
         assert (before == after) == revive, (revive, before, after)
+        onset[revive] = int(np.flatnonzero(matched_ids(out, truth)[back:] >= 0)[0])
         # deleted while away: no track on the output in the middle of the pause
         middle = int((2.0 + 1.6) / FRAME_DT)
         assert not (out[middle:middle + 20, :, 0] >= 0).any()
+    # a revived track is on the output at once; a new one after its confirmation
+    assert onset[True] < onset[False] and onset[True] <= 3, onset
 
 
 @pytest.mark.parametrize("make", TRACKERS)
@@ -98,8 +103,9 @@ def test_a_walker_keeps_its_id_through_a_pause_where_its_track_predicts_it(make)
 def test_a_revived_track_starts_from_its_old_estimate(make):
     # the old Kalman filter (2 s of averaging) is closer to the talker at the first frames back than a new
     # one (a particle filter's cloud spreads over the pause: revival gives it back its id only)
+    # (compared from 0.1 s after the return, when the new track is confirmed too: a revival is confirmed at once)
     truth, pot = _talk_pause_talk(2.5, seed=23)
-    back = int(4.5 / FRAME_DT)
+    back = int(4.6 / FRAME_DT)
     errors = {}
     for revive in (False, True):
         out = run(make(revival=Revival(revive=revive)), pot)
