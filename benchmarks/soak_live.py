@@ -126,10 +126,17 @@ def main() -> None:
                 ["--processes", str(ns.processes)] if ns.processes else [])
             child = subprocess.run(cmd, capture_output=True, text=True)
         finally:
-            player.close()
+            # a wedged server (the dummy driver without real-time scheduling on a loaded machine) never answers
+            # the player's deactivation: give up on it after a few seconds, the report still comes
+            closing = threading.Thread(target=player.close, daemon=True)
+            closing.start()
+            closing.join(5.0)
     finally:
         server.terminate()
-        server.wait(5)
+        try:
+            server.wait(5)
+        except subprocess.TimeoutExpired:
+            server.kill()
     if child.returncode != 0:
         raise SystemExit(f"the live run failed ({child.returncode}):\n{child.stderr[-3000:]}")
     got = json.loads((out / "soak.json").read_text())
