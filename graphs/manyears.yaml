@@ -36,8 +36,8 @@ blocks:
   # in elevation, which no tracker fixes, and there every score rewards showing nothing), by the identity F1
   # of replays of their potentials (benchmarks/retrack.py, a grid of 12 points), and are reported on the test
   # suite (docs/manyears.md, "One voice, one id"):
-  # confirm_time 0.1 s, delete_time 0.35 s, delete_time_max 0.5 s (block: 0.05, 0.5, 1.5): IDF1 0.58 ->
-  # 0.66, ghost tracks 3.4 -> 2.2 s a scene, ids per talker 1.38 -> 1.30, detection 0.85 -> 0.82. A deleted
+  # confirm_time 0.1 s, delete_time 0.35 s, delete_time_max 0.5 s (block: 0.05, 0.5, 1.5): IDF1 0.54 ->
+  # 0.66, ghost tracks 5.6 -> 2.2 s a scene, ids per talker 1.42 -> 1.30, detection 0.88 -> 0.82. A deleted
   # track comes back with its id, at once, when its talker is heard again where it may be by now (revival,
   # on by default), so a short allowance costs no id; a new talker's 0.1 s of confirmation keeps most ghosts
   # off. confirm_time 0.2 s scores the same IDF1 (0.662) with detection 0.75: a tie goes to the value
