@@ -59,10 +59,9 @@ blocks:
   post:     {type: sep.PostFilter}
   sep_wave: {type: dsp.SourceIstft}
   post_wave: {type: dsp.SourceIstft}
-  # Which to use: separated/ for speech recognition, postfiltered/ for listening. On 36 scenes of the dev suite
-  # pocketsphinx's WER was 0.64 on the separated audio and 0.66 post-filtered (0.80 on the mixture, 0.09 on
-  # the dry speech): the post-filter's spectral gains remove noise a listener hears and distort the speech a
-  # recognizer reads (docs/manyears.md, "Outputs").
+  # Which to use: separated/ for speech recognition, postfiltered/ for listening. The post-filter removes noise
+  # a listener hears but does not measurably help pocketsphinx: WER 0.64 separated against 0.66 post-filtered
+  # on 36 dev scenes, 0.68 against 0.65 on 36 test scenes (docs/manyears.md, "Outputs").
   separated:    {type: io.SourceWavs, dir: separated}
   postfiltered: {type: io.SourceWavs, dir: postfiltered}
   tracks:     {type: io.JsonlSink, path: tracks.jsonl}
