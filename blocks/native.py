@@ -23,6 +23,7 @@ _I = ctypes.c_int64
 SIGNATURES = {
     "flowears_refine": [_P, _I, _I, _I, _P, ctypes.c_int, _P, _P, _P, _I, _P, _P, _I, _P, _P],
     "flowears_fine_search": [_P, _I, _I, _I, _P, _I, _P, _I, _I, _P, _P, _P, _I, _P],
+    "flowears_coarse_bounds": [_P, _I, _I, _I, _I, _P, _P, _I, _P, _I, _P],
     "flowears_clean": [_P, _P, _P, _P, _P, _P, _P, _P, _I, _I, _I, ctypes.c_float],
     "flowears_symmetric_average": [_P, _I, _I, _P, _I, _P],
 }

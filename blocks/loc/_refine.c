@@ -302,6 +302,46 @@ static float pair_sum_f(const float *x, int64_t n, int64_t stride)
     return s;
 }
 
+/* numpy's maximum: NaN wins */
+static inline float np_max(float a, float b) { return (a >= b || a != a) ? a : b; }
+
+/* srp_phat._coarse_bounds, frame by frame (for few frames; numpy's frame-minor tables are faster for many):
+   bound (T, Gc) from r (T, P, L).  win_a, win_b (W,): the rows of the range-maximum table of levels 1 and up
+   of each distinct window; which (P * Gc,): each pair's and cell's window, pair-major.  Returns 0, or -1
+   without memory. */
+int flowears_coarse_bounds(const float *r, int64_t frames, int64_t pairs_n, int64_t lags, int64_t levels,
+                           const int64_t *win_a, const int64_t *win_b, int64_t windows, const int64_t *which,
+                           int64_t cells, float *bound)
+{
+    int64_t n = pairs_n * lags;
+    float *table = (float *)malloc(sizeof(float) * (size_t)((levels - 1) * n));
+    float *va = (float *)malloc(sizeof(float) * (size_t)windows);
+    float *col = (float *)malloc(sizeof(float) * (size_t)pairs_n);
+    if (!table || !va || !col) { free(table); free(va); free(col); return -1; }
+    for (int64_t t = 0; t < frames; t++) {
+        const float *flat = r + t * n;
+        for (int64_t i = 0; i < n - 1; i++) table[i] = np_max(flat[i], flat[i + 1]);
+        table[n - 1] = flat[n - 1];
+        for (int64_t j = 1; j < levels - 1; j++) {
+            int64_t s = (int64_t)1 << j;
+            const float *prev = table + (j - 1) * n;
+            float *cur = table + j * n;
+            int64_t m = n - s > 0 ? n - s : 0;
+            for (int64_t i = 0; i < m; i++) cur[i] = np_max(prev[i], prev[i + s]);
+            for (int64_t i = m; i < n; i++) cur[i] = prev[i];
+        }
+        for (int64_t w = 0; w < windows; w++) va[w] = np_max(table[win_a[w]], table[win_b[w]]);
+        for (int64_t g = 0; g < cells; g++) {
+            for (int64_t p = 0; p < pairs_n; p++) col[p] = va[which[p * cells + g]];
+            bound[t * cells + g] = pair_sum_f(col, pairs_n, 1);
+        }
+    }
+    free(table);
+    free(va);
+    free(col);
+    return 0;
+}
+
 /* the best fine point of cells order[k0:k1] of frame rt (srp_phat._best_of with cells): energies by linear
    interpolation of the correlations, summed over pairs; the first maximum (numpy's argmax, NaN first) */
 static void best_of_cells(const float *rt, const int64_t *order, int64_t k0, int64_t k1, int64_t members_n,

@@ -1,14 +1,16 @@
-"""The grid search and off-grid refinement of :mod:`.srp_phat` in C (``_refine.c``), one frame at a time.
+"""The grid search, off-grid refinement and source removal of :mod:`.srp_phat` in C (``_refine.c``), frame by frame.
 
 At batch 1 (a live run) the numpy refinement is about 150 numpy calls on arrays of a few dozen values for
-each of the Q sources (60 % of the localizer's time), and its branch and bound over the fine points a few
-dozen more.  The C kernels are the same operations in the same order (float64 for the refinement:
-:func:`srp_phat._refine_numpy` and the functions it calls; float32 for the branch and bound over the fine
-points: :func:`srp_phat._branch_and_bound`; numpy's pairwise sums over the pairs as
-:func:`srp_phat.pair_sum` reproduces them), built without fused multiply-adds, so both paths give the same
-bits (tests/blocks/loc compare them) and a frame's result never depends on the batch it came in.  The coarse
-bounds (numpy's frame-minor tables are faster than a frame-by-frame loop from 4 frames on) and the order in
-which the cells are visited (``argpartition`` and a stable ``argsort``, ties included) stay numpy's.
+each of the Q sources (60 % of the localizer's time), and the coarse bounds, the branch and bound over the
+fine points and the CLEAN removal a few dozen more each.  The C kernels are the same operations in the same
+order (float64 for the refinement: :func:`srp_phat._refine_numpy` and the functions it calls; float32 for
+:func:`srp_phat._coarse_bounds`, :func:`srp_phat._branch_and_bound` and :func:`srp_phat.remove_source`
+after its ``cos``/``sin``; numpy's pairwise sums over the pairs as :func:`srp_phat.pair_sum` reproduces
+them, and its sequential mean), built without fused multiply-adds or reassociation, so both paths give the
+same bits (tests/blocks/loc compare them) and a frame's result never depends on the batch it came in.  The coarse
+bounds are in C for a few frames only (numpy's frame-minor tables are faster from about 8 frames on: the
+search picks by the batch's size, which the bits do not depend on); the order in which the cells are
+visited (``argpartition`` and a stable ``argsort``, ties included) stays numpy's.
 
 The library and why it is C: :mod:`flowears.blocks.native`.
 """
@@ -66,6 +68,23 @@ def refine(r: np.ndarray, u: np.ndarray, tables: Any, steps: int = 3) -> tuple[n
     return out_u, out_e
 
 
+def coarse_bounds(r: np.ndarray, tables: Any) -> np.ndarray | None:
+    """:func:`srp_phat._coarse_bounds` compiled, frame by frame: ``(T, Gc)`` float32, or ``None`` (numpy path)."""
+    lib = library()
+    p = tables.pairs.shape[0]
+    if lib is None or p > MAX_PAIRS or tables.levels < 2:
+        return None
+    r = np.ascontiguousarray(r, dtype=np.float32)
+    t, _, lags = r.shape
+    a, b, which = _search_static(tables)[3:6]
+    cells = tables.grid.coarse.size
+    bound = np.empty((t, cells), dtype=np.float32)
+    if t:
+        _check(lib.flowears_coarse_bounds(r.ctypes.data, t, p, lags, tables.levels, a, b,
+                                          tables.coarse_windows[0].size, which, cells, bound.ctypes.data))
+    return bound
+
+
 def fine_search(r: np.ndarray, tables: Any, bound: np.ndarray, order: np.ndarray, candidates: int) -> np.ndarray | None:
     """The branch and bound of :func:`srp_phat.search` compiled: ``(T,)`` indices of the best fine points.
 
@@ -116,12 +135,14 @@ def clean(cross: np.ndarray, cm: np.ndarray, sm: np.ndarray, weight_mean: tuple[
 
 
 def _search_static(tables: Any) -> tuple:
-    """Addresses of the search's tables, contiguous and of the kernel's types (cached on the tables): the cells'
-    members' lag indices and fractions, and the members."""
+    """Addresses of the search's tables, contiguous and of the kernels' types (cached on the tables): the cells'
+    members' lag indices and fractions, the members, and the coarse windows (a, b, which)."""
     got = tables.__dict__.get("_native_search")
     if got is None:
+        a, b, which = tables.coarse_windows
         arrays = tuple(np.ascontiguousarray(x, dtype=dt) for x, dt in (
-            (tables.cell_index, np.int64), (tables.cell_frac, np.float32), (tables.grid.members, np.int64)))
+            (tables.cell_index, np.int64), (tables.cell_frac, np.float32), (tables.grid.members, np.int64),
+            (a, np.int64), (b, np.int64), (which, np.int64)))
         got = (*(x.ctypes.data for x in arrays), arrays)
         object.__setattr__(tables, "_native_search", got)
     return got
@@ -149,4 +170,4 @@ def _static(tables: Any) -> tuple:
     return got[:6]
 
 
-__all__ = ["refine", "fine_search", "clean", "available", "MAX_PAIRS"]
+__all__ = ["refine", "coarse_bounds", "fine_search", "clean", "available", "MAX_PAIRS"]

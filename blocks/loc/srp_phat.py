@@ -56,6 +56,7 @@ from .planar import fold_to_side, planar_normal
 
 EPS = 1e-20
 LATER_PROBABILITY = 0.01  # q >= 4 (the reference library's value)
+FEW_FRAMES = 4  # frames up to which the coarse bounds are computed frame by frame (the same bits)
 GATHER_COLUMNS = 2048  # frames x bins up to which pair products are one gathered operation each
 MIN_LAGS = 64  # lags across the delay range at least: interpolation error stays small on small arrays
 
@@ -882,7 +883,10 @@ def search(r: np.ndarray, tables: SrpTables, candidates: int = 2, max_cells: int
     if exhaustive or n_cells == fine.size:
         idx, _ = _best_of(r, tables, np.broadcast_to(np.arange(fine.size), (t, fine.size)))
     else:
-        bound = _coarse_bounds(r, tables)
+        # few frames: frame by frame in C; more: numpy's frame-minor tables (faster from about 8 frames on)
+        bound = compiled.coarse_bounds(r, tables) if t <= FEW_FRAMES else None
+        if bound is None:
+            bound = _coarse_bounds(r, tables)
         cap = min(max_cells, n_cells)
         if cap < n_cells:
             order = np.argpartition(-bound, cap - 1, axis=1)[:, :cap]

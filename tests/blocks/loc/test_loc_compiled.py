@@ -62,6 +62,8 @@ def test_grid_search_bits_equal_numpy(name: str, fs: int, n: int, distance: floa
     cross = sp.cross_spectra(sp.weighted_phat(x, w, tables.bins), tables)
     r = sp.correlations(cross[0], cross[1], tables)
     bound = sp._coarse_bounds(r, tables)
+    np.testing.assert_array_equal(compiled.coarse_bounds(r, tables), bound)
+    np.testing.assert_array_equal(compiled.coarse_bounds(r[5:6], tables), bound[5:6])
     cap = min(max_cells, bound.shape[1])
     order = np.argsort(-bound, axis=1, kind="stable")[:, :cap]
     got = compiled.fine_search(r, tables, bound, order, candidates)
@@ -94,7 +96,7 @@ def test_block_outputs_equal_with_and_without_the_kernel(monkeypatch: pytest.Mon
     meta = StreamMeta(sample_rate=48000, hop=512, frame_length=1024, array=arr)
     block = {"count": 4, "source_distance": 1.6, "f_high": 6000, "reestimate": 1}
     native = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=1)["potentials"]
-    for name in ("refine", "fine_search"):
+    for name in ("refine", "coarse_bounds", "fine_search"):
         monkeypatch.setattr(compiled, name, lambda *args, **kwargs: None)
     monkeypatch.setattr(compiled, "clean", lambda *args, **kwargs: False)
     plain = run_block(SrpPhat(**block), {"spectra": x, "weights": w}, meta, batch=5)["potentials"]
@@ -108,3 +110,4 @@ def test_large_arrays_fall_back_to_numpy() -> None:
     r = np.zeros((1, tables.pairs.shape[0], tables.lags), np.float32)
     assert compiled.refine(r, np.array([[1.0, 0.0, 0.0]]), tables) is None
     assert compiled.fine_search(r, tables, np.zeros((1, 162), np.float32), np.zeros((1, 4), np.int64), 2) is None
+    assert compiled.coarse_bounds(r, tables) is None
