@@ -69,3 +69,11 @@ class TrackerBlock(Block):
 
     def process(self, potentials: np.ndarray) -> dict[str, np.ndarray]:
         return {"tracks": self._core.run(potentials)}
+
+    def retuned(self, changed: dict[str, Any]) -> None:
+        """Hand the multi-source logic its new groups; the tracks, ids and filters carry on."""
+        lifecycle = self.lifecycle
+        if lifecycle.slots != self._core.slots:      # the stream's S, not the parameter, sizes the output
+            lifecycle = lifecycle.replace(slots=self._core.slots)
+        self._core.retune(lifecycle=lifecycle, hypotheses=self.hypotheses, observability=self.observability,
+                          revival=self.revival, merge=self.merging, handover=self.handover)

@@ -23,26 +23,26 @@ class Lifecycle(Group):
 
     slots = Param(int, default=8, ge=1, le=32, bind="S",
                   doc="track slots S: most sources tracked at once (the reference library's 8)")
-    new_threshold = Param(float, default=0.5, gt=0, lt=1,
+    new_threshold = Param(float, tunable=True, default=0.5, gt=0, lt=1,
                           doc="new-source posterior P_H2(q) that starts a track (the paper's 0.5; the C "
                               "library's cube demo 0.1, robot demo 0.3)")
-    new_min_separation = Param(float, default=10.0, ge=0, le=180, unit="deg",
+    new_min_separation = Param(float, tunable=True, default=10.0, ge=0, le=180, unit="deg",
                                doc="no new track this close to an existing one")
-    confirm_level = Param(float, default=0.5, gt=0, le=1,
+    confirm_level = Param(float, tunable=True, default=0.5, gt=0, le=1,
                           doc="P_s at or above which a frame counts as observed for confirmation")
-    confirm_time = Param(float, default=0.05, gt=0, unit="s",
+    confirm_time = Param(float, tunable=True, default=0.05, gt=0, unit="s",
                          doc="observed time after which a new track is confirmed and gets an id")
-    probation_time = Param(float, default=0.5, gt=0, unit="s",
+    probation_time = Param(float, tunable=True, default=0.5, gt=0, unit="s",
                            doc="a new track not confirmed within this time is dropped")
-    evidence_level = Param(float, default=0.3, gt=0, le=1,
+    evidence_level = Param(float, tunable=True, default=0.3, gt=0, le=1,
                            doc="a frame is evidence for a track when sum_q P_s(q) P_q reaches this")
-    delete_time = Param(float, default=0.5, gt=0, unit="s",
+    delete_time = Param(float, tunable=True, default=0.5, gt=0, unit="s",
                         doc="a new track is deleted after this long without evidence")
-    delete_time_max = Param(float, default=1.5, gt=0, unit="s",
+    delete_time_max = Param(float, tunable=True, default=1.5, gt=0, unit="s",
                             doc="the allowance without evidence of a track with establish_time of evidence")
-    establish_time = Param(float, default=1.0, gt=0, unit="s",
+    establish_time = Param(float, tunable=True, default=1.0, gt=0, unit="s",
                            doc="evidence over which the allowance grows from delete_time to delete_time_max")
-    moving_speed = Param(float, default=25.0, nullable=True, gt=0, unit="deg/s",
+    moving_speed = Param(float, tunable=True, default=25.0, nullable=True, gt=0, unit="deg/s",
                          doc="the allowance above delete_time shrinks to nothing as a track's speed reaches this; "
                              "null: no shrinking")
 
@@ -62,8 +62,9 @@ class Lifecycle(Group):
 class Hypotheses(Group):
     """What each potential source may be (false alarm, new source, tracked source; eqs 11-27)."""
 
-    p_false = Param(float, default=0.05, gt=0, lt=1, doc="a priori probability of a false detection (eq 18)")
-    p_new = Param(float, default=0.005, gt=0, lt=1, doc="a priori probability of a new source (eq 18)")
+    p_false = Param(float, tunable=True, default=0.05, gt=0, lt=1,
+                    doc="a priori probability of a false detection (eq 18)")
+    p_new = Param(float, tunable=True, default=0.005, gt=0, lt=1, doc="a priori probability of a new source (eq 18)")
     gate = Param(float, default=1e-6, gt=0, lt=1,
                  doc="pairings less likely than this x (false alarm + new source) are pruned")
     assignment = Param(str, default="gated", choices=("gated", "exhaustive"),
@@ -79,12 +80,14 @@ class Hypotheses(Group):
 class Observability(Group):
     """Whether a track is observed: its activity (eqs 20-22) and existence (eq 24), combined by eq 19."""
 
-    p_active_active = Param(float, default=0.7, ge=0, le=1, doc="P(A|A): an active source stays active (eq 20)")
-    p_inactive_active = Param(float, default=0.3, ge=0, le=1,
+    p_active_active = Param(float, tunable=True, default=0.7, ge=0, le=1,
+                            doc="P(A|A): an active source stays active (eq 20)")
+    p_inactive_active = Param(float, tunable=True, default=0.3, ge=0, le=1,
                               doc="P(A|not A): an inactive source becomes active (eq 20)")
-    p_b = Param(float, default=0.15, ge=0, le=1, doc="P_b of eq 22 (activity when not observed)")
-    p_m = Param(float, default=0.85, ge=0, le=1, doc="P_m of eq 22 (activity gain when observed)")
-    p0 = Param(float, default=0.5, gt=0, lt=1, doc="P_0: a priori probability a source exists unobserved (eq 24)")
+    p_b = Param(float, tunable=True, default=0.15, ge=0, le=1, doc="P_b of eq 22 (activity when not observed)")
+    p_m = Param(float, tunable=True, default=0.85, ge=0, le=1, doc="P_m of eq 22 (activity gain when observed)")
+    p0 = Param(float, tunable=True, default=0.5, gt=0, lt=1,
+               doc="P_0: a priori probability a source exists unobserved (eq 24)")
 
     def check(self) -> list[tuple[str, str]]:
         if self.p_b + self.p_m > 1:  # eq 22: P(A | observed with P_s) = P_b + P_m P_s is a probability
@@ -104,9 +107,10 @@ class Revival(Group):
     talker could be anywhere) or after ``revive_time``.
     """
 
-    revive = Param(bool, default=True, doc="deleted tracks come back with their id when heard where they may "
-                                           "be by now (their predicted density beats a new talker's)")
-    revive_time = Param(float, default=30.0, gt=0, unit="s",
+    revive = Param(bool, tunable=True, default=True,
+                   doc="deleted tracks come back with their id when heard where they may be by now (their "
+                       "predicted density beats a new talker's)")
+    revive_time = Param(float, tunable=True, default=30.0, gt=0, unit="s",
                         doc="a deleted track is forgotten after this long at most (bounds memory; a still "
                             "talker's prediction stays narrow for minutes)")
 
@@ -114,7 +118,7 @@ class Revival(Group):
 class Merge(Group):
     """Two tracks on one talker become one: the one with more evidence keeps its id."""
 
-    merge = Param(bool, default=True,
+    merge = Param(bool, tunable=True, default=True,
                   doc="merge two confirmed tracks whose states (direction and velocity) are statistically "
                       "indistinguishable (a 99 % chi-square test on their difference)")
 
@@ -122,7 +126,7 @@ class Merge(Group):
 class Handover(Group):
     """A quiet track deleted at once when a new one is confirmed next to it (its talker moved while silent)."""
 
-    handover_separation = Param(float, default=0.0, ge=0, le=90, unit="deg",
+    handover_separation = Param(float, tunable=True, default=0.0, ge=0, le=90, unit="deg",
                                 doc="a track quiet for delete_time this close to a newly confirmed one is deleted "
                                     "(its talker moved while silent); 0: off")
 

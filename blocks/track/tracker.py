@@ -154,38 +154,12 @@ class TrackerCore:
                  hypotheses: Hypotheses = Hypotheses(), observability: Observability = Observability(),
                  revival: Revival = Revival(), merge: Merge = Merge(), handover: Handover = Handover()) -> None:
         self.bank = bank
-        self.lifecycle, self.hypotheses, self.observability = lifecycle, hypotheses, observability
-        self.revival, self.merge, self.handover = revival, merge, handover
         self.slots = int(lifecycle.slots)
         self.dt = float(dt)
-        self.confirm_frames = frames_for(lifecycle.confirm_time, dt)
-        self.probation_frames = frames_for(lifecycle.probation_time, dt)
-        self.delete_frames = frames_for(lifecycle.delete_time, dt)
-        self.delete_frames_max = max(self.delete_frames, frames_for(lifecycle.delete_time_max, dt))
-        self.establish_frames = frames_for(lifecycle.establish_time, dt)
-        revivable = all(callable(getattr(bank, name, None)) for name in ("snapshot", "advance", "log_density",
-                                                                             "restore"))
-        self.revive_frames = frames_for(revival.revive_time, dt) if revival.revive and revivable else 0
-        self._merging = merge.merge and callable(getattr(bank, "states", None))
-        hand = math.radians(handover.handover_separation)
-        self._cos_handover = math.cos(hand) if hand > 0 else None
-        # the values read every frame, as plain floats (a group's attribute is a dictionary look-up)
-        self._p0, self._p_aa, self._p_ia = observability.p0, observability.p_active_active, \
-            observability.p_inactive_active
-        self._p_b, self._p_m = observability.p_b, observability.p_m
-        self._new_threshold = lifecycle.new_threshold
-        self._confirm_level, self._evidence_level = lifecycle.confirm_level, lifecycle.evidence_level
-        self._moving_speed = math.inf if lifecycle.moving_speed is None else math.radians(lifecycle.moving_speed)
         self.frame = 0                   # frames processed
         self.ghosts: list[Ghost] = []    # deleted confirmed tracks, oldest first
-        self._log_false = math.log(hypotheses.p_false) - LOG_4PI
-        self._log_new = math.log(hypotheses.p_new) - LOG_4PI
-        self._cos_sep = math.cos(math.radians(lifecycle.new_min_separation))
-        if hypotheses.assignment == "exhaustive":
-            self._posteriors = lambda h0, h2, pair: exhaustive_posteriors(h0, h2, pair)[::2]
-        else:
-            gate = hypotheses.gate
-            self._posteriors = lambda h0, h2, pair: pair_and_new_posteriors(h0, h2, pair, gate=gate)
+        self.retune(lifecycle=lifecycle, hypotheses=hypotheses, observability=observability, revival=revival,
+                    merge=merge, handover=handover)
         self._blank = np.zeros((self.slots, 5))
         self._blank[:, 0] = -1.0
         self.next_id = 1
@@ -202,6 +176,51 @@ class TrackerCore:
         # diagnostics of the last frame
         self.last_p_pair = np.zeros((0, 0))
         self.last_p_h2 = np.zeros(0)
+
+    def retune(self, *, lifecycle: Lifecycle | None = None, hypotheses: Hypotheses | None = None,
+               observability: Observability | None = None, revival: Revival | None = None,
+               merge: Merge | None = None, handover: Handover | None = None) -> None:
+        """Take new parameter groups (those given), between two frames; the tracks and their filters stay.
+
+        Times are converted to frames of the update interval again; the slot count cannot change.
+        """
+        if lifecycle is not None and getattr(self, "lifecycle", None) is not None and lifecycle.slots != self.slots:
+            raise ValueError(f"slots cannot change while tracking ({self.slots} -> {lifecycle.slots})")
+        given = {"lifecycle": lifecycle, "hypotheses": hypotheses, "observability": observability,
+                 "revival": revival, "merge": merge, "handover": handover}
+        for name, group in given.items():
+            if group is not None:
+                setattr(self, name, group)
+        lifecycle, hypotheses, observability = self.lifecycle, self.hypotheses, self.observability
+        revival, merge, handover, bank, dt = self.revival, self.merge, self.handover, self.bank, self.dt
+        self.confirm_frames = frames_for(lifecycle.confirm_time, dt)
+        self.probation_frames = frames_for(lifecycle.probation_time, dt)
+        self.delete_frames = frames_for(lifecycle.delete_time, dt)
+        self.delete_frames_max = max(self.delete_frames, frames_for(lifecycle.delete_time_max, dt))
+        self.establish_frames = frames_for(lifecycle.establish_time, dt)
+        revivable = all(callable(getattr(bank, name, None)) for name in ("snapshot", "advance", "log_density",
+                                                                             "restore"))
+        self.revive_frames = frames_for(revival.revive_time, dt) if revival.revive and revivable else 0
+        if not self.revive_frames:
+            self.ghosts = []
+        self._merging = merge.merge and callable(getattr(bank, "states", None))
+        hand = math.radians(handover.handover_separation)
+        self._cos_handover = math.cos(hand) if hand > 0 else None
+        # the values read every frame, as plain floats (a group's attribute is a dictionary look-up)
+        self._p0, self._p_aa, self._p_ia = observability.p0, observability.p_active_active, \
+            observability.p_inactive_active
+        self._p_b, self._p_m = observability.p_b, observability.p_m
+        self._new_threshold = lifecycle.new_threshold
+        self._confirm_level, self._evidence_level = lifecycle.confirm_level, lifecycle.evidence_level
+        self._moving_speed = math.inf if lifecycle.moving_speed is None else math.radians(lifecycle.moving_speed)
+        self._log_false = math.log(hypotheses.p_false) - LOG_4PI
+        self._log_new = math.log(hypotheses.p_new) - LOG_4PI
+        self._cos_sep = math.cos(math.radians(lifecycle.new_min_separation))
+        if hypotheses.assignment == "exhaustive":
+            self._posteriors = lambda h0, h2, pair: exhaustive_posteriors(h0, h2, pair)[::2]
+        else:
+            gate = hypotheses.gate
+            self._posteriors = lambda h0, h2, pair: pair_and_new_posteriors(h0, h2, pair, gate=gate)
 
     # ----------------------------------------------------------------------------------------------
     def run(self, frames: np.ndarray) -> np.ndarray:

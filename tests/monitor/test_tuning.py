@@ -21,8 +21,15 @@ MANYEARS = ROOT / "graphs" / "manyears.yaml"
 # one value for every parameter the library marks tunable in the standard graph (none is its default there)
 TUNED = {"noise.alpha_d": 0.9, "noise.delta": 4.0, "weight.alpha_d": 0.2, "weight.gamma": 0.4, "weight.delta": 1.2,
          "loc.e_t": 0.003, "loc.probabilities": [0.4, 0.2, 0.05], "sep.mu": 0.1, "sep.j1_weight": 2.0,
-         "post.eta": 0.2, "post.q_max": 0.8, "post.g_min": 0.2}
-TAPS = ["noise.noise", "weight.weights", "loc.potentials", "sep.separated", "post.postfiltered"]
+         "post.eta": 0.2, "post.q_max": 0.8, "post.g_min": 0.2,
+         # the tracker's multi-source logic (its filters' motion models are not tunable)
+         "track.new_threshold": 0.4, "track.new_min_separation": 12.0, "track.confirm_level": 0.6,
+         "track.confirm_time": 0.15, "track.probation_time": 0.6, "track.evidence_level": 0.35,
+         "track.delete_time": 0.3, "track.delete_time_max": 0.6, "track.establish_time": 0.8,
+         "track.moving_speed": 30.0, "track.p_false": 0.04, "track.p_new": 0.006, "track.p_active_active": 0.75,
+         "track.p_inactive_active": 0.25, "track.p_b": 0.1, "track.p_m": 0.8, "track.p0": 0.45,
+         "track.revive": False, "track.revive_time": 20.0, "track.merge": False, "track.handover_separation": 20.0}
+TAPS = ["noise.noise", "weight.weights", "loc.potentials", "track.tracks", "sep.separated", "post.postfiltered"]
 FRAMES = 120   # 1.3 s of the demo: the talkers have started
 
 
@@ -131,7 +138,7 @@ def test_tuned_at_the_first_frame_equals_the_graph_with_those_values(tmp_path):
     """Every tunable block of the standard graph updates what it derived in start (Block.retuned)."""
     observer = AtFrame(0, by_block(TUNED))
     tuned = run_standard(tmp_path, observer=observer)
-    assert all(r.error is None for r in observer.done) and len(observer.done) == 5
+    assert all(r.error is None for r in observer.done) and len(observer.done) == 6
     written = run_standard(tmp_path, sets=TUNED)
     for tap in TAPS:
         np.testing.assert_array_equal(tuned[tap], written[tap], err_msg=tap)
