@@ -56,7 +56,6 @@ class RunHub:
         self.streams: Streams = find_streams(checked)
         self.on_tuned = on_tuned
         self.lock = threading.Lock()
-        self.changed = threading.Condition(self.lock)  # notified after each batch (pages waiting for frames)
         self.clients = 0
         self.scheduler: Any = None
         self.batches: deque[tuple[int, np.ndarray | None, np.ndarray | None]] = deque()
@@ -180,7 +179,7 @@ class RunHub:
         if self.clients and now >= self._next_state:
             self._next_state = now + STATE_EVERY
             state = self._run_state(now)
-        with self.changed:
+        with self.lock:
             self.batches.append((frame, tracks, pots))
             while self.batches and self.batches[0][0] + _length(self.batches[0]) < frame + n - self._keep_frames:
                 self.batches.popleft()
@@ -189,16 +188,14 @@ class RunHub:
                 self._gather_audio(outputs)
             if state is not None:
                 self.state = state
-            self.changed.notify_all()
         self.cpu_seconds += time.thread_time() - t_cpu
 
     def run_ended(self, status: str) -> None:
         """The run is over (``status``: complete, interrupted, failed); the page is told."""
-        with self.changed:
+        with self.lock:
             self.ended = True
             final = self._run_state(time.perf_counter()) if self.scheduler is not None else dict(self.state)
             self.state = {**final, "status": status}
-            self.changed.notify_all()
 
     # ------------------------------------------------------------------ internals
     def _run_state(self, now: float) -> dict[str, Any]:
