@@ -115,9 +115,19 @@ def screenshots(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def live_run(chromium, tmp_path_factory):
-    """The standard graph on the demo at real-time pace, with the monitor on a free port."""
-    out = tmp_path_factory.mktemp("live") / "run"
-    served = Served(["run", "graphs/manyears.yaml", "-o", str(out), "--monitor", "0", "--pace", "-q"], ROOT)
+    """The standard graph at real-time pace on the demo played twice (20 s: time for every test of the
+    page while it runs, on a slow machine too), with the monitor on a free port."""
+    import numpy as np
+    import soundfile as sf
+
+    from flowears.sim import demo_input
+
+    folder = tmp_path_factory.mktemp("live")
+    x, rate = sf.read(demo_input(), dtype="float32")
+    sf.write(folder / "demo_twice.wav", np.concatenate([x, x]), rate, subtype="FLOAT")
+    out = folder / "run"
+    served = Served(["run", "graphs/manyears.yaml", "-a", f"input={folder / 'demo_twice.wav'}", "-o", str(out),
+                     "--monitor", "0", "--pace", "-q"], ROOT)
     served.out = out
     yield served
     served.stop()

@@ -1,6 +1,6 @@
 """The monitor page in headless Chromium: a paced demo run watched, tuned and listened to, then replayed.
 
-The tests of the live run share one run (10 s of audio at real-time pace) and one page, in file order.
+The tests of the live run share one run (20 s of audio at real-time pace) and one page, in file order.
 """
 
 from __future__ import annotations
@@ -162,7 +162,7 @@ def test_a_request_without_the_token_is_refused(live_run):
 
 
 def test_the_change_is_in_run_json_and_the_replay_shows_the_same_tracks(chromium, live_run, live_page, screenshots):
-    assert live_run.wait(60) == 0, "".join(live_run.lines)
+    assert live_run.wait(90) == 0, "".join(live_run.lines)
     live_page.wait_for_function("document.getElementById('mode').textContent === 'complete'", timeout=5000)
     info = json.loads((live_run.out / "run.json").read_text())
     assert info["status"] == "complete"
