@@ -234,7 +234,11 @@ class Param:
         source = self._fields_source()
         if isinstance(source, Mapping):
             return repr(self.name)
-        return getattr(source, "type_name", "") or source.__name__
+        if getattr(source, "_registered_name", ""):    # resolved by the registry: its graph-file name
+            return source.type_name
+        from flowears.registry import library_name
+
+        return library_name(source) or getattr(source, "type_name", "") or source.__name__
 
     def _convert_dict(self, value: Any, resolve: Any) -> dict:
         if not isinstance(value, dict):

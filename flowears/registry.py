@@ -92,6 +92,19 @@ def _library_block(type_name: str) -> type[Block] | None:
     return _tag(obj, type_name) if _is_block_class(obj) else None
 
 
+def library_name(cls: type) -> str | None:
+    """The graph-file name (``domain.Name``) of a block class of the library, ``None`` for any other class.
+
+    A class imported directly (``flowears.blocks.io.device:DeviceSource``) has no ``type_name`` until the
+    registry has resolved it; messages should still name it as a graph file does.
+    """
+    parts = getattr(cls, "__module__", "").split(".")
+    if len(parts) < 3 or parts[:2] != ["flowears", "blocks"]:
+        return None
+    name = f"{parts[2]}.{cls.__name__}"
+    return name if _library_block(name) is cls else None
+
+
 def _load_file(path: Path) -> object:
     key = "flowears_user_" + hashlib.sha1(str(path).encode()).hexdigest()[:12]
     if key in sys.modules:
