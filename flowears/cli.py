@@ -495,6 +495,9 @@ def main(argv: list[str] | None = None) -> int:
         # a run's loop handles these itself (finishing the batch); elsewhere they unwind like Ctrl-C
         saved = {getattr(signal, name): signal.signal(getattr(signal, name), _raise_signal_exit)
                  for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name)}
+        # Ctrl-C too, even when started with SIGINT ignored (a background job of a script): `kill -INT`
+        # then stops a batch as it stops a run (whose scheduler installs its own handler regardless)
+        saved[signal.SIGINT] = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return _main(ns)
     finally:

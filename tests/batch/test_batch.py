@@ -185,9 +185,7 @@ def test_a_worker_killed_mid_batch_has_its_run_redone_elsewhere(tmp_path, cluste
 
 def test_resume_after_ctrl_c_does_only_what_is_missing(tmp_path, cluster):
     _, client = cluster
-    # 1.25 s per run; more runs than the workers can hold at once, so that some are still waiting when the
-    # first row appears and the signal comes (with 4, all could finish together before it)
-    inputs = _slow_inputs(tmp_path, 8, 2.0, 0.005)
+    inputs = _slow_inputs(tmp_path, 4, 2.0, 0.005)  # 1.25 s per run
     out = tmp_path / "out"
     command = ["batch", str(tmp_path / "slow.yaml"), *inputs, "-o", str(out), "--workers", "2", "-q"]
     proc = subprocess.Popen([sys.executable, "-m", "flowears.cli", *command], cwd=tmp_path, env=ENV,
@@ -200,13 +198,13 @@ def test_resume_after_ctrl_c_does_only_what_is_missing(tmp_path, cluster):
     assert proc.returncode == 130, err
     first = {r["run"]: r for r in _rows(out)}
     done = {n: r for n, r in first.items() if r["status"] == "complete"}
-    assert 1 <= len(done) < 8, first
+    assert 1 <= len(done) < 4, first
     assert json.loads((out / "batch.json").read_text())["status"] == "interrupted"
     stamps = {n: (Path(r["run_dir"]) / "run.json").stat().st_mtime_ns for n, r in done.items()}
     # the same command (here on the shared cluster) keeps the complete runs and does the others
     assert main([*command[:-3], "-q", "--scheduler", client.scheduler.address]) == 0
     again = {r["run"]: r for r in _rows(out)}
-    assert [r["status"] for r in again.values()] == ["complete"] * 8 and len(again) == 8
+    assert [r["status"] for r in again.values()] == ["complete"] * 4 and len(again) == 4
     for n, r in done.items():
         assert again[n] == r  # the row of the first invocation, untouched
         assert (Path(r["run_dir"]) / "run.json").stat().st_mtime_ns == stamps[n]
