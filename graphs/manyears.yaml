@@ -43,6 +43,9 @@ blocks:
   # off. confirm_time 0.2 s scores the same IDF1 (0.662) with detection 0.75: a tie goes to the value
   # nearest the block's.
   # new_threshold: the block's (the paper's 0.5); 0.1 (the C library's cube demo, used before) gave IDF1 0.625.
+  # new_min_separation 25 deg (block 10): no new track within 25 deg of one alive, where a talker's side lobes
+  # and early reflections start duplicates: IDF1 0.662 -> 0.676, ghosts 2.2 -> 1.6 s, ids per talker 1.30 ->
+  # 1.24, detection 0.82 -> 0.81 (15: 0.646, 20: 0.672, 30: 0.674, 40: 0.653).
   # handover_separation 25 deg: a track quiet for delete_time next to a newly confirmed one goes at once (its
   # talker walked there while silent); with neither it nor merging IDF1 is 0.616.
   # slots 12 (default 8): tentative tracks hold a slot for up to probation_time; at start-up (the noise estimate
@@ -51,8 +54,8 @@ blocks:
   # standing talker's reverberant wander over about a second; moving talkers switch to the first
   # (docs/blocks/tracking.md, IMM). still_motion and model_switch_rate are the Kalman filter's;
   # track.ParticleFilter accepts and ignores them (`flowears blocks track.ParticleFilter` says why).
-  track:    {type: track.Kalman, confirm_time: 0.1, delete_time: 0.35, delete_time_max: 0.5, slots: 12,
-             still_motion: [0.5, 0.005], handover_separation: 25}   # or track.ParticleFilter
+  track:    {type: track.Kalman, confirm_time: 0.1, delete_time: 0.35, delete_time_max: 0.5, new_min_separation: 25,
+             slots: 12, still_motion: [0.5, 0.005], handover_separation: 25}   # or track.ParticleFilter
   # the separator steers with the localizer's model (blocks/geometry.py): spherical waves from source_distance
   # metres from the microphones' centroid; or sep.Mvdr, sep.DelayAndSum (same lines). docs/blocks/separation.md.
   sep:      {type: sep.Gss, source_distance: "${source_distance}"}

@@ -83,9 +83,11 @@ def test_four_sources(scene):
 
 
 def test_four_sources_keep_their_ids_across_pauses(scene):
-    # revival: a talker whose pause outlasts its track gets its id back where its track predicts it. Measured
-    # no id switch and one id per talker (7 switches without revival; docs/manyears.md).
-    require(scene("four_sources"), id_switches_max=3, worst_ids_per_talker_max=1)
+    # revival: a talker whose pause outlasts its track gets its id back where its track predicts it (7 switches
+    # without revival; docs/manyears.md). Measured 2 switches, one talker with 2 ids (1.25 per talker): with
+    # the dev suite's new_min_separation of 25 deg a talker's second track comes up where its first could not
+    # (one id per talker and no switch at 10 deg, which scored a lower IDF1 on the dev suite).
+    require(scene("four_sources"), id_switches_max=3, worst_ids_per_talker_max=2)
 
 
 def test_hard_scene_reverberant_and_noisy(scene):
