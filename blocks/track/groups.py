@@ -104,7 +104,7 @@ class Revival(Group):
     revives it when the deleted track's predicted density at the new observation is above the uniform
     density of a new talker anywhere on the sphere (``1 / 4 pi`` per steradian): the old talker is then the
     likelier explanation.  A deleted track is forgotten once its density is below that everywhere (its
-    talker could be anywhere) or after ``revive_time``.
+    talker could be anywhere), after ``revive_time``, or when ``slots`` more recent deleted tracks are kept.
     """
 
     revive = Param(bool, tunable=True, default=True,

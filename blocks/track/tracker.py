@@ -24,8 +24,8 @@ talker may move.  A new observation revives it when the deleted track's predicte
 the uniform density ``1 / 4 pi`` of a new talker anywhere: the new track starts from the old filter and
 takes back its id and its evidence at once (confirmation is for new talkers).  A talker who pauses keeps
 one id for as long as it can plausibly be where its track predicts; the deleted track does not appear on
-the output while it is away, and is forgotten when its density is below the uniform one everywhere (or
-after ``revive_time``).
+the output while it is away, and is forgotten when its density is below the uniform one everywhere, after
+``revive_time``, or when more recently deleted tracks fill the slot count.
 
 Merge (``merge``): two confirmed tracks whose states (direction and velocity) differ by less than their
 uncertainty allows (a 99 % chi-square test on the 6-D difference with the sum of their covariances) are
@@ -411,6 +411,9 @@ class TrackerCore:
                     self.ghosts.append(Ghost(self.ids[k], self.evident[k], self.frame, self.bank.snapshot(k),
                                              self.frame))
             self.ghosts.sort(key=lambda g: g.frame)
+            # as many deleted talkers remembered as there are slots to track them: each costs a prediction a
+            # frame while new tracks are sought, so a long run in a noisy room must not pile them up
+            del self.ghosts[:-self.slots]
         self.bank.remove(np.array(keep, bool))
         for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet", "revive"):
             setattr(self, name, [v for v, k in zip(getattr(self, name), keep) if k])

@@ -177,3 +177,21 @@ def test_a_quiet_track_is_handed_over_to_a_new_one_nearby(make):
             assert lingering.any(), "without hand-over the old track waits"
         near = majority(matched_ids(out, neighbour)[:talk])
         assert (out[back + 10:back + 30, :, 0] == near).any(), "the silent neighbour's track stays"
+
+
+def test_deleted_tracks_remembered_are_at_most_the_slot_count():
+    # 12 talkers, one after the other, each speaking 0.6 s at its own place: every track is deleted in turn;
+    # with 4 slots the tracker remembers the 4 most recent
+    frames_each = int(0.6 / FRAME_DT)
+    rows = []
+    for k in range(12):
+        truth = np.full((12 * frames_each, 3), np.nan)
+        truth[k * frames_each:(k + 1) * frames_each] = sy.static(30.0 * k, frames_each, 10.0)
+        rows.append(truth)
+    pot = sy.potentials_stream(np.stack(rows), seed=43)
+    core = make_kalman_tracker(lifecycle=lifecycle(slots=4, delete_time=0.2, delete_time_max=0.2))
+    counts = []
+    for frame in pot:
+        core.step(frame)
+        counts.append(len(core.ghosts))
+    assert max(counts) == 4 and counts[-1] <= 4
