@@ -79,6 +79,26 @@ def test_source_wavs_one_file_per_id_aligned_with_the_input(tmp_path):
     np.testing.assert_array_equal(b, [0, 0, 0, 0, 1, 1, 0, 0])
 
 
+def test_source_wavs_an_id_that_comes_back_in_another_slot_goes_on_in_its_file(tmp_path):
+    # a revived track (its talker paused) keeps its id but may get another slot: its audio goes on in the
+    # same file, zeros while it was away, and no second file appears
+    clock = Clock()
+    meta = StreamMeta(sample_rate=8000.0, hop=2, delay=0)
+    sink = SourceWavs(dir="sep")
+    sink.start(_ctx("sep", meta, {"S": 2, "H": 2}, tmp_path, clock))
+    tracks = np.full((6, 2, 5), -1.0)
+    tracks[0:2, 0, 0] = 3      # id 3 in slot 0, frames 0-1
+    tracks[4:6, 1, 0] = 3      # away at frames 2-3, back at frames 4-5 in slot 1
+    audio = np.arange(24, dtype=np.float32).reshape(6, 2, 2) + 1
+    clock.input_samples = 12
+    clock.finished_input = True
+    sink.process(audio=audio, tracks=tracks)
+    sink.stop()
+    assert sorted(p.name for p in (tmp_path / "sep").iterdir()) == ["source_3.wav"]
+    a, _ = sf.read(tmp_path / "sep" / "source_3.wav", dtype="float32")
+    np.testing.assert_array_equal(a, [1, 2, 5, 6, 0, 0, 0, 0, 19, 20, 23, 24])
+
+
 def test_jsonl_tracks_lines(tmp_path):
     clock = Clock()
     meta = StreamMeta(sample_rate=48000.0, hop=512, frame_length=1024)
