@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import itertools
 import json
 import sys
@@ -64,18 +65,31 @@ def graph_tracker(graph: Path, block_id: str = "track") -> tuple[str, dict]:
     return spec["type"], params
 
 
+@functools.cache
+def _recorded(run_dir: Path) -> tuple[float, int, np.ndarray, np.ndarray]:
+    """A run's sample rate, hop, frame times and potentials, read once per worker (every sweep point reuses
+    them)."""
+    info = json.loads((run_dir / "run.json").read_text())
+    return (float(info["sample_rate"]), int(info["hop"]), *load_potentials(run_dir / "potentials.jsonl"))
+
+
+@functools.cache
+def _truth(path: Path):
+    from flowears.evaluate.io import load_truth
+
+    return load_truth(path)
+
+
 def run_scene(job: tuple) -> dict:
     """Track one run's potentials with ``params`` and score the tracks (one scene's figures)."""
     run_dir, truth_path, type_name, params, labels = job
     from flowears.block import StreamMeta
-    from flowears.evaluate.io import Tracks, load_truth
+    from flowears.evaluate.io import Tracks
     from flowears.evaluate.tracking import tracking_metrics
     from flowears.registry import resolve
     from flowears.testing import run_block
 
-    info = json.loads((run_dir / "run.json").read_text())
-    rate, hop = float(info["sample_rate"]), int(info["hop"])
-    times, pots = load_potentials(run_dir / "potentials.jsonl")
+    rate, hop, times, pots = _recorded(run_dir)
     block = resolve(type_name, ROOT)(**params)
     meta = StreamMeta(sample_rate=rate, hop=hop, frame_length=2 * hop)
     tracks = run_block(block, {"potentials": pots}, meta, batch=64, block_id="track")["tracks"]
@@ -85,34 +99,29 @@ def run_scene(job: tuple) -> dict:
     xyz = entries[:, 1:4] / np.maximum(np.linalg.norm(entries[:, 1:4], axis=1, keepdims=True), 1e-12)
     tr = Tracks(frame_t=times, entry_frame=frame_idx, ids=entries[:, 0].astype(int), xyz=xyz,
                 activity=entries[:, 4], period=hop / rate)
-    truth = load_truth(truth_path)
+    truth = _truth(truth_path)
     metrics, _ = tracking_metrics(truth, tr)
-    return scene_figures(metrics, labels)
+    return scene_figures(metrics, labels, truth.frame_period)
 
 
-def scene_figures(metrics: dict, labels: list[str]) -> dict:
-    """The per-scene figures the tables average, from ``tracking_metrics``."""
-    det, med, ids, share = [], [], [], []
-    active = sum(src["active_s"] for src in metrics["sources"].values())
-    missed = sum(src["active_s"] - src["detected_s"] for src in metrics["sources"].values())
-    switches = sum(src["id_switches"] for src in metrics["sources"].values()) * 0.01   # one truth frame each
-    false = metrics["false_tracks"]["false_track_s"]
-    for src in metrics["sources"].values():
-        if src["detection_rate"] is not None:
-            det.append(src["detection_rate"])
-        if src.get("loc_error_median_deg") is not None:
-            med.append(src["loc_error_median_deg"])
-        matched = src.get("matched_ids") or {}
-        if matched:
-            ids.append(len(matched))
-            share.append(max(matched.values()) / sum(matched.values()))
-    mota = 1.0 - (missed + false + switches) / active if active else None
-    return {"labels": labels, "idf1": metrics["identity"]["idf1"], "mota": mota,
-            "detection_rate": mean(det), "loc_error_median_deg": mean(med),
-            "ids_per_talker": mean(ids), "main_id_share": mean(share),
-            "false_track_s": metrics["false_tracks"]["false_track_s"],
-            "longest_false_track_s": metrics["false_tracks"]["longest_false_track_s"],
-            "swaps": sum(bool(c.get("swapped")) for c in metrics["crossings"])}
+def scene_figures(metrics: dict, labels: list[str], frame_period: float) -> dict:
+    """The per-scene figures the tables average, from ``tracking_metrics``: the identity figures of
+    ``flowears eval``'s summary, detection and median error as means over the talkers, and MOTA (an id switch
+    counts one truth frame, ``frame_period`` s)."""
+    from flowears.evaluate.core import summarize
+
+    sources = metrics["sources"].values()
+    summary = summarize(metrics)
+    active = sum(src["active_s"] for src in sources)
+    missed = sum(src["active_s"] - src["detected_s"] for src in sources)
+    switches = summary["id_switches"] * frame_period
+    mota = 1.0 - (missed + summary["false_track_s"] + switches) / active if active else None
+    return {"labels": labels, "idf1": summary["idf1"], "mota": mota,
+            "detection_rate": mean([src["detection_rate"] for src in sources if src["detection_rate"] is not None]),
+            "loc_error_median_deg": mean([src["loc_error_median_deg"] for src in sources
+                                          if src.get("loc_error_median_deg") is not None]),
+            **{k: summary[k] for k in ("ids_per_talker", "main_id_share", "false_track_s", "longest_false_track_s",
+                                       "swaps")}}
 
 
 def mean(values: list[float]) -> float | None:
@@ -130,10 +139,6 @@ def class_means(rows: list[dict], classes: list[str]) -> dict[str, dict[str, flo
             out[cls][k] = (sum(v) if k == "swaps" else sum(v) / len(v)) if v else None
         out[cls]["n"] = len(sel)
     return out
-
-
-def parse_value(text: str):
-    return yaml.safe_load(text)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,11 +159,11 @@ def main(argv: list[str] | None = None) -> int:
     type_name = args.type_name or type_name
     for item in args.set:
         key, _, value = item.partition("=")
-        params[key.removeprefix("track.")] = parse_value(value)
+        params[key.removeprefix("track.")] = yaml.safe_load(value)
     axes = []
     for item in args.sweep:
         key, _, values = item.partition("=")
-        axes.append([(key.removeprefix("track."), parse_value(v)) for v in values.split(",")])
+        axes.append([(key.removeprefix("track."), yaml.safe_load(v)) for v in values.split(",")])
     points = [dict(p) for p in itertools.product(*axes)] if axes else [{}]
 
     scenes = []

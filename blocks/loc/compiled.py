@@ -27,6 +27,14 @@ from flowears.blocks.native import library
 MAX_PAIRS = 128  # numpy sums more than 128 values by recursive halving, which the kernel does not reproduce
 
 
+def _serving(tables: Any) -> tuple[Any, int] | tuple[None, None]:
+    """The compiled library and the pair count, when the compiled path serves ``tables`` (``(None, None)``:
+    not built, switched off, or more than ``MAX_PAIRS`` pairs)."""
+    lib = library()
+    p = tables.pairs.shape[0]
+    return (lib, p) if lib is not None and p <= MAX_PAIRS else (None, None)
+
+
 def available() -> bool:
     """Whether the refinement runs compiled (:func:`refine` does not return None for up to 128 pairs)."""
     return library() is not None
@@ -52,9 +60,8 @@ def refine(r: np.ndarray, u: np.ndarray, tables: Any, steps: int = 3) -> tuple[n
         ``None`` when the compiled path is not available (not built, ``FLOWEARS_NATIVE=0``, or more than
         ``MAX_PAIRS`` microphone pairs): the caller then runs the numpy path.
     """
-    lib = library()
-    p = tables.pairs.shape[0]
-    if lib is None or p > MAX_PAIRS:
+    lib, p = _serving(tables)
+    if lib is None:
         return None
     r = np.ascontiguousarray(r, dtype=np.float32)
     u = np.ascontiguousarray(u, dtype=np.float64)
@@ -70,9 +77,8 @@ def refine(r: np.ndarray, u: np.ndarray, tables: Any, steps: int = 3) -> tuple[n
 
 def coarse_bounds(r: np.ndarray, tables: Any) -> np.ndarray | None:
     """:func:`srp_phat._coarse_bounds` compiled, frame by frame: ``(T, Gc)`` float32, or ``None`` (numpy path)."""
-    lib = library()
-    p = tables.pairs.shape[0]
-    if lib is None or p > MAX_PAIRS or tables.levels < 2:
+    lib, p = _serving(tables)
+    if lib is None or tables.levels < 2:
         return None
     r = np.ascontiguousarray(r, dtype=np.float32)
     t, _, lags = r.shape
@@ -91,9 +97,8 @@ def fine_search(r: np.ndarray, tables: Any, bound: np.ndarray, order: np.ndarray
     ``bound`` ``(T, Gc)`` are the coarse cells' bounds, ``order`` ``(T, cap)`` the cells to visit by decreasing
     bound.  ``None``: the numpy path.
     """
-    lib = library()
-    p = tables.pairs.shape[0]
-    if lib is None or p > MAX_PAIRS:
+    lib, p = _serving(tables)
+    if lib is None:
         return None
     r = np.ascontiguousarray(r, dtype=np.float32)
     bound = np.ascontiguousarray(bound, dtype=np.float32)

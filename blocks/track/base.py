@@ -58,22 +58,21 @@ class TrackerBlock(Block):
 
     def start(self, ctx: RunContext) -> None:
         dt = self.interval(ctx.meta)
+        rng = ctx.rng() if self.seed is None else np.random.default_rng(self.seed)
+        slots = int(ctx.sizes.get("S", self.lifecycle.slots))
+        self._core = TrackerCore(self.make_bank(dt, rng), dt, **self._core_groups(slots))
+
+    def _core_groups(self, slots: int) -> dict[str, Any]:
+        """The groups :class:`TrackerCore` takes, the life cycle sized to the stream's ``slots`` (its S)."""
         lifecycle = self.lifecycle
-        slots = int(ctx.sizes.get("S", lifecycle.slots))
         if slots != lifecycle.slots:
             lifecycle = lifecycle.replace(slots=slots)
-        rng = ctx.rng() if self.seed is None else np.random.default_rng(self.seed)
-        self._core = TrackerCore(self.make_bank(dt, rng), dt, lifecycle=lifecycle, hypotheses=self.hypotheses,
-                                 observability=self.observability, revival=self.revival, merge=self.merging,
-                                 handover=self.handover)
+        return {"lifecycle": lifecycle, "hypotheses": self.hypotheses, "observability": self.observability,
+                "revival": self.revival, "merge": self.merging, "handover": self.handover}
 
     def process(self, potentials: np.ndarray) -> dict[str, np.ndarray]:
         return {"tracks": self._core.run(potentials)}
 
     def retuned(self, changed: dict[str, Any]) -> None:
         """Hand the multi-source logic its new groups; the tracks, ids and filters carry on."""
-        lifecycle = self.lifecycle
-        if lifecycle.slots != self._core.slots:      # the stream's S, not the parameter, sizes the output
-            lifecycle = lifecycle.replace(slots=self._core.slots)
-        self._core.retune(lifecycle=lifecycle, hypotheses=self.hypotheses, observability=self.observability,
-                          revival=self.revival, merge=self.merging, handover=self.handover)
+        self._core.retune(**self._core_groups(self._core.slots))

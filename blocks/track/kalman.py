@@ -331,7 +331,7 @@ class KalmanBank:
         Returns ``(Q,)`` at the unit vectors ``obs`` ``(Q, 3)`` and the density's peak (its value at the
         estimate): the predicted position's Gaussian with the observation noise added.
         """
-        one = self._alone(snapshot)
+        one = self._alone(snapshot, copy_arrays=False)      # read only
         at_obs = one.log_likelihood(obs)[0] - self.log_mass
         basis = _tangent_basis(one.x[:, :3])[0]
         s = basis @ (one.P[0, :3, :3] + self._r2_eye) @ basis.T
@@ -341,11 +341,11 @@ class KalmanBank:
         """``(n, 6)`` states (direction, velocity) and ``(n, 6, 6)`` covariances of the tracks."""
         return self.x, self.P
 
-    def _alone(self, snapshot: dict[str, np.ndarray]) -> KalmanBank:
-        """A bank holding only a snapshot's filter (copies of its arrays)."""
+    def _alone(self, snapshot: dict[str, np.ndarray], copy_arrays: bool = True) -> KalmanBank:
+        """A bank holding only a snapshot's filter (copies of its arrays, unless only read)."""
         one = copy.copy(self)
         for name, value in snapshot.items():
-            setattr(one, name, value.copy())
+            setattr(one, name, value.copy() if copy_arrays else value)
         return one
 
     def remove(self, keep: np.ndarray) -> None:

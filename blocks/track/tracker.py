@@ -54,6 +54,7 @@ LOG_4PI = math.log(4.0 * math.pi)
 CHI2_6_99 = 16.812
 #: Tracks farther apart than this are never tested for a merge (a cheap pre-filter).
 MERGE_COS = math.cos(math.radians(30.0))
+_MERGE_RIDGE = 1e-9 * np.eye(6)   # keeps the sum of two covariances invertible (a radial direction is flat)
 
 
 class FilterBank(Protocol):
@@ -381,7 +382,7 @@ class TrackerCore:
             if a in merged or b in merged:
                 continue
             d = x[a] - x[b]
-            c = cov[a] + cov[b] + 1e-9 * np.eye(6)
+            c = cov[a] + cov[b] + _MERGE_RIDGE
             if float(d @ np.linalg.solve(c, d)) < CHI2_6_99:
                 gone = b if self.evident[a] >= self.evident[b] else a
                 merged.add(gone)
