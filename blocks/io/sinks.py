@@ -32,7 +32,8 @@ class GrowingWav:
     before that (SIGKILL, the OOM killer, a power cut) would leave a header that says 0 frames, and
     readers would see an empty file.  Here the header is rewritten every ``HEADER_EVERY`` seconds of
     audio (a seek and 44 bytes) and the file is synced to disk every ``FSYNC_EVERY`` seconds, so at
-    most the last second is lost to a kill.
+    most the last second is lost to a kill.  The samples in between are held in memory and written with
+    the header update: what a reader can see of the file is the same.
 
     Parameters
     ----------
@@ -56,16 +57,30 @@ class GrowingWav:
         self._header_every = max(1, int(rate * HEADER_EVERY))
         self._fsync_every = max(1, int(rate * FSYNC_EVERY))
         self._since_header = self._since_fsync = 0
+        self._held: list[np.ndarray] = []
 
     def write(self, samples: np.ndarray) -> None:
-        """Append ``(n,)`` or ``(n, channels)`` samples."""
-        self.file.write(samples)
+        """Append ``(n,)`` or ``(n, channels)`` samples.
+
+        They are held here and handed to libsndfile once a header update is due (or at :meth:`close`): a
+        reader sees the samples up to the header's sizes, so holding them until then loses nothing more to a
+        kill, and one write a second costs less than one a hop (about 70 us a call through soundfile).
+        """
+        self._held.append(np.array(samples))
         self._since_header += len(samples)
         if self._since_header >= self._header_every:
             self.sync()
 
+    def _write_held(self) -> None:
+        if self._held:
+            held = self._held[0] if len(self._held) == 1 else np.concatenate(self._held)
+            self._held = []
+            self.file.write(held)
+
     def sync(self) -> None:
-        """Write the header's sizes now (and the data to disk when ``FSYNC_EVERY`` has passed)."""
+        """Write the samples held and the header's sizes now (and the data to disk when ``FSYNC_EVERY`` has
+        passed)."""
+        self._write_held()
         lib, ffi = getattr(sf, "_snd", None), getattr(sf, "_ffi", None)
         if lib is not None and ffi is not None and hasattr(lib, "sf_command"):
             lib.sf_command(self.file._file, SFC_UPDATE_HEADER_NOW, ffi.NULL, 0)
@@ -76,6 +91,7 @@ class GrowingWav:
             self._since_fsync = 0
 
     def close(self) -> None:
+        self._write_held()
         self.file.close()
 
 
