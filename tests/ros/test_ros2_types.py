@@ -1,0 +1,49 @@
+"""Our ROS 2 CDR is the bytes ROS 2 tools produce: ``rosbags`` serializes every kind the same way."""
+
+from __future__ import annotations
+
+import pytest
+from test_ros2_support import CUSTOM_MSGS, from_rosbags, plain, require_ros2, sample_messages, to_rosbags, typestore
+
+
+@pytest.fixture(scope="module", params=["ros2_humble", "ros2_jazzy"])
+def store(request):
+    require_ros2()
+    return typestore(request.param)
+
+
+@pytest.mark.parametrize("kind", ["audio", "source_audio", "manyears_tracked", "odas_sst", "pose", "tf"])
+def test_ros2_cdr_equals_rosbags(store, kind: str) -> None:
+    from flowears.blocks.ros.ros2_types import KIND_TYPES, from_idl, ros_type_name, to_idl
+
+    message = sample_messages()[kind]
+    typename = ros_type_name(KIND_TYPES[kind])
+    ours = to_idl(kind, message).serialize(use_version_2=False)
+    reference = bytes(store.serialize_cdr(to_rosbags(store, typename, message), typename))
+    assert ours == reference
+    assert ours[:4] == b"\x00\x01\x00\x00"  # CDR, little endian: what ROS 2 nodes write
+    # Both ways: rosbags reads ours as the message, and we read rosbags' as the dictionary.
+    assert plain(from_rosbags(store.deserialize_cdr(ours, typename))) == plain(message)
+    assert plain(from_idl(kind, KIND_TYPES[kind].deserialize(reference))) == plain(message)
+
+
+def test_ros2_type_names_are_rosidl_names() -> None:
+    require_ros2()
+    from flowears.blocks.ros.ros2_types import KIND_TYPES, ros_type_name
+
+    for cls in KIND_TYPES.values():
+        package, _, name = ros_type_name(cls).partition("/msg/")
+        assert cls.__idl_typename__ == f"{package}::msg::dds_::{name}_"
+    assert set(CUSTOM_MSGS) >= {ros_type_name(KIND_TYPES[k]) for k in ("audio", "source_audio", "odas_sst")}
+
+
+def test_ros2_bad_dictionaries_are_named() -> None:
+    require_ros2()
+    from flowears.blocks.ros.ros2_types import to_idl
+
+    message = sample_messages()["manyears_tracked"]
+    message["tracked_sources"][0]["source_energi"] = message["tracked_sources"][0].pop("source_energy")
+    with pytest.raises(ValueError, match="missing source_energy; unknown source_energi"):
+        to_idl("manyears_tracked", message)
+    with pytest.raises(ValueError, match="outside builtin_interfaces/Time"):
+        to_idl("pose", {**sample_messages()["pose"], "header": {"stamp_ns": 2**80, "frame_id": ""}})
