@@ -61,10 +61,9 @@ def require_ros2() -> None:
         pytest.skip(msg)
 
 
-@pytest.fixture
-def ros2_env(monkeypatch: pytest.MonkeyPatch) -> dict:
-    """A private DDS domain for this test: ``ROS_DOMAIN_ID`` and ``CYCLONEDDS_URI`` set, the
-    environment a peer process needs returned, and a topic prefix of its own."""
+def private_domain(monkeypatch: pytest.MonkeyPatch) -> dict:
+    """A private DDS domain for a test (its ``ros2_env`` fixture): ``ROS_DOMAIN_ID`` and
+    ``CYCLONEDDS_URI`` set; the environment a peer process needs, the domain and a topic prefix."""
     require_ros2()
     domain = random.SystemRandom().randint(1, 232)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
