@@ -29,9 +29,12 @@ What differs from the paper (docs/blocks/separation.md gives the reasons):
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from flowears.block import RunContext
+from flowears.blocks import native
 from flowears.blocks.sep.base import Separator
 from flowears.blocks.sep.steering import (
     Steering,
@@ -174,6 +177,20 @@ class GeometricSourceSeparation:
     def _adapt(self, w: np.ndarray, v: np.ndarray, vc: np.ndarray, power: np.ndarray, y: np.ndarray) -> None:
         """:meth:`adapt` on ``v = [X; A]`` ``(S'+1, M, K)`` and its conjugate; ``y`` ``(S', K)`` gets ``W X``.
 
+        In C (``_gss.c``) where it gives this numpy code's bits (:func:`compiled_form`), else :meth:`_adapt_numpy`.
+        """
+        form = compiled_form()
+        if form is not None and _contiguous64(w, v, vc, y) and power.dtype == np.float32 and power.flags.c_contiguous:
+            b = self._buffers(w.shape[0])
+            native.check(native.library().flowears_gss_adapt(
+                w.ctypes.data, v.ctypes.data, vc.ctypes.data, power.ctypes.data, y.ctypes.data, w.shape[0], self.m,
+                self.k, 4 / self.m * self.j1_weight * self.mu, b["geo"], b["shrink"], _NORM_FLOOR, form))
+            return
+        self._adapt_numpy(w, v, vc, power, y)
+
+    def _adapt_numpy(self, w: np.ndarray, v: np.ndarray, vc: np.ndarray, power: np.ndarray, y: np.ndarray) -> None:
+        """:meth:`_adapt` in numpy.
+
         The products with ``X`` and with each steering vector are one broadcast product, and the
         update's terms are subtracted in one reduction, in the order of eq 39 term by term.
         """
@@ -283,6 +300,48 @@ class GeometricSourceSeparation:
                 out[c0:c1, act] = y
             self.w[act] = w
         return out
+
+
+def _contiguous64(*arrays: np.ndarray) -> bool:
+    return all(a.dtype == np.complex64 and a.flags.c_contiguous for a in arrays)
+
+
+@lru_cache(maxsize=1)
+def compiled_form() -> int | None:
+    """Which complex product of ``_gss.c`` gives :meth:`GeometricSourceSeparation._adapt_numpy`'s bits here.
+
+    numpy's complex64 product rounds ``ar br - ai bi`` once or twice depending on the processor its vector
+    loops run on (fused multiply-adds or not): the kernel has both forms, and this runs each on a small
+    random frame beside the numpy step (about a millisecond, once a process).  1: fused, 0: plain, None: the
+    library is not built or switched off (``FLOWEARS_NATIVE=0``), or neither form matches: numpy runs.
+    """
+    lib = native.library()
+    if lib is None:
+        return None
+    rng = np.random.default_rng(14)
+    n, m, k = 2, 3, 19
+    gss = object.__new__(GeometricSourceSeparation)
+    gss.s, gss.m, gss.k, gss.mu, gss.j1_weight, gss.regularization, gss._work = n, m, k, 0.05, 1.0, 0.25, {}
+
+    def c64(*shape: int) -> np.ndarray:
+        return (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)).astype(np.complex64)
+
+    w, v = c64(n, m, k), c64(n + 1, m, k)
+    v[0, :, :2] = 0
+    vc = np.conj(v)
+    power = rng.random(k).astype(np.float32)
+    power[:3] = 0
+    w_ref, y_ref = w.copy(), np.empty((n, k), np.complex64)
+    gss._adapt_numpy(w_ref, v, vc, power, y_ref)
+    b = gss._buffers(n)
+    for form in ((1, 0) if lib.flowears_gss_fused_available() else (0,)):
+        w_c, y_c = w.copy(), np.empty((n, k), np.complex64)
+        native.check(lib.flowears_gss_adapt(w_c.ctypes.data, v.ctypes.data, vc.ctypes.data, power.ctypes.data,
+                                            y_c.ctypes.data, n, m, k, 4 / m * gss.j1_weight * gss.mu, b["geo"],
+                                            b["shrink"], _NORM_FLOOR, form))
+        if w_c.tobytes() == w_ref.tobytes() and y_c.tobytes() == y_ref.tobytes():
+            return form
+    return None
 
 
 class Gss(Separator):
