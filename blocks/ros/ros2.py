@@ -10,10 +10,16 @@ conventions of ROS 2's DDS middlewares, so ``ros2 topic echo``, rviz and rosbag2
 - QoS: reliable, keep last ``depth``, volatile; transient local for a latched publisher (as
   ``/tf_static``), and a subscriber of ``/tf_static`` asks for it too.
 
-Discovery needs no master, so publishing never waits for anyone; a subscriber waits up to
-``connect_timeout`` for a publisher of its topic and then raises :class:`BusUnavailable` saying
-what it saw on the domain (no peer at all, peers without that topic, or that topic with another
-type), which is what to fix.  Received messages are taken on the bus's own thread.
+Discovery needs no master, so publishing never waits for anyone.  A subscriber gives discovery
+up to ``connect_timeout`` to match a publisher of its topic and tells apart what it saw instead:
+no other participant on the domain at all (:class:`BusUnavailable`: the ROS 2 counterpart of "no
+master", with the domain and what to check), that topic published with another type
+(``ValueError``, as ROS 1's check), or peers without that topic yet (a warning; the subscription
+stays, as in ROS 1, for a publisher that starts later).  Received messages are taken on the bus's
+own thread.
+
+The buses of a process share one participant per domain (as ROS 2 shares one per context): fewer
+threads and sockets, and one discovery round for all the blocks of a graph.
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ log = logging.getLogger(__name__)
 MAX_DOMAIN_ID = 232
 #: Seconds ``close`` waits for subscribers to acknowledge what was published.
 FLUSH_SECONDS = 2.0
+#: Seconds a subscriber that sees peers, but no publisher of its topic, waits for one to match.
+PEER_GRACE = 2.0
 _TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _ALL = SampleState.Any | ViewState.Any | InstanceState.Any
 
@@ -90,6 +98,36 @@ def _qos(depth: int, transient_local: bool) -> Qos:
                Policy.DataRepresentation(use_cdrv0_representation=True))
 
 
+def _delete(entity: object) -> None:
+    # cyclonedds deletes an entity when its object is collected; a bus leaving must not wait for that.
+    entity.__del__()
+
+
+class _Shared:
+    """The process's participants, one per domain, counted by the buses using them."""
+
+    lock = threading.Lock()
+    participants: dict[int, list] = {}   # domain -> [participant, buses using it]
+
+    @classmethod
+    def acquire(cls, domain: int, make: Callable[[], DomainParticipant]) -> DomainParticipant:
+        with cls.lock:
+            entry = cls.participants.get(domain)
+            if entry is None:
+                entry = cls.participants[domain] = [make(), 0]
+            entry[1] += 1
+            return entry[0]
+
+    @classmethod
+    def release(cls, domain: int) -> None:
+        with cls.lock:
+            entry = cls.participants[domain]
+            entry[1] -= 1
+            if entry[1] == 0:
+                del cls.participants[domain]
+                _delete(entry[0])   # tells the peers at once, rather than at garbage collection
+
+
 class Ros2Bus(Bus):
     """A ROS 2 participant on Cyclone DDS (see the module's docstring for the conventions).
 
@@ -107,7 +145,7 @@ class Ros2Bus(Bus):
         self.node_name = node_name.lstrip("/")
         self.connect_timeout = float(connect_timeout)
         self.domain_id = domain_id()
-        self._participant = self._join()
+        self._participant = _Shared.acquire(self.domain_id, self._join)
         self._topics: dict[str, Topic] = {}
         self._writers: list[DataWriter] = []
         self._readers: dict[ReadCondition, tuple[DataReader, str, Kind, Callable[[Message], None]]] = {}
@@ -143,7 +181,11 @@ class Ros2Bus(Bus):
                 raise ValueError(f"topic {topic} already carries {ros_type_name(self._topics[name].data_type)} "
                                  f"on this node, not {ros_type_name(KIND_TYPES[kind])}")
             return self._topics[name]
-        self._topics[name] = Topic(self._participant, name, KIND_TYPES[kind])
+        try:
+            self._topics[name] = Topic(self._participant, name, KIND_TYPES[kind])
+        except DDSException as exc:  # the process's participant has the topic with another type
+            raise ValueError(f"topic {topic} is already used with another message type in this process, not "
+                             f"{ros_type_name(KIND_TYPES[kind])}: {exc}") from None
         return self._topics[name]
 
     def publisher(self, topic: str, kind: Kind, *, latched: bool = False, depth: int = 100) -> Publish:
@@ -154,17 +196,20 @@ class Ros2Bus(Bus):
         def publish(message: Message) -> None:
             writer.write(to_idl(kind, message))
 
+        publish.connections = lambda: writer.get_publication_matched_status().current_count  # type: ignore[attr-defined]
         return publish
 
     def subscribe(self, topic: str, kind: Kind, callback: Callable[[Message], None], *, depth: int = 100) -> None:
         """Call ``callback`` with each message of ``kind`` on ``topic``, from the bus's thread.
 
-        Waits up to ``connect_timeout`` for a publisher of the topic.
+        Waits up to ``connect_timeout`` for a publisher of the topic to match (see the module's docstring).
 
         Raises
         ------
         BusUnavailable
-            No publisher of ``topic`` with this type and compatible QoS was found in time.
+            No other DDS participant answered on the domain within ``connect_timeout``.
+        ValueError
+            ``topic`` is published with another message type (or is not a valid name).
         """
         dds_topic = self._topic(topic, kind)
         transient = dds_topic.name == "rt/tf_static"
@@ -179,38 +224,48 @@ class Ros2Bus(Bus):
         self._wait_for_publisher(reader, topic, kind)
 
     def _wait_for_publisher(self, reader: DataReader, topic: str, kind: Kind) -> None:
-        deadline = time.monotonic() + self.connect_timeout
+        start = time.monotonic()
+        participants = BuiltinDataReader(self._participant, BuiltinTopicDcpsParticipant)
+        publications = BuiltinDataReader(self._participant, BuiltinTopicDcpsPublication)
+        try:
+            self._wait_for_match(reader, topic, kind, participants, publications, start)
+        finally:
+            _delete(participants)
+            _delete(publications)
+
+    def _wait_for_match(self, reader: DataReader, topic: str, kind: Kind, participants: BuiltinDataReader,
+                        publications: BuiltinDataReader, start: float) -> None:
+        own = str(self._participant.guid)
         while reader.get_subscription_matched_status().current_count == 0:
-            if time.monotonic() > deadline:
-                raise BusUnavailable(self._no_publisher(reader, topic, kind))
+            waited = time.monotonic() - start
+            # read, not take: each look sees every participant and publication discovered so far
+            peers = [p for p in participants.read(N=256) if str(p.key) != own]
+            same_topic = [p for p in publications.read(N=1024) if p.topic_name == reader.topic.name]
+            ours = KIND_TYPES[kind].__idl_typename__
+            others = sorted({p.type_name for p in same_topic if p.type_name != ours})
+            if others:
+                raise ValueError(f"{self._where(topic, kind)}: {len(same_topic)} publisher(s) of that topic have the "
+                                 f"type {', '.join(others)}, not {ours}: both sides must use the same message")
+            if not peers and waited > self.connect_timeout:
+                raise BusUnavailable(
+                    f"{self._where(topic, kind)}: no other DDS participant answered on DDS domain {self.domain_id} "
+                    f"(ROS_DOMAIN_ID) within {self.connect_timeout:g} s. Check that the publishing side runs, that "
+                    f"it uses the same ROS_DOMAIN_ID, and that discovery reaches it (multicast between the machines, "
+                    f"or its address in CYCLONEDDS_URI's Peers); the ros blocks' connect_timeout sets how long to "
+                    f"wait")
+            if peers and waited > min(PEER_GRACE, self.connect_timeout):
+                incompatible = reader.get_requested_incompatible_qos_status().total_count
+                why = (f"{len(same_topic)} publisher(s) of it did not match: incompatible QoS ({incompatible} "
+                       f"time(s)); they must be reliable" if same_topic else
+                       "none publishes it yet (ros2 topic list on the publishing side); waiting for one")
+                log.warning("%s: %d DDS participant(s) on domain %d, but %s", self._where(topic, kind), len(peers),
+                            self.domain_id, why)
+                return
             time.sleep(0.05)
 
-    def _no_publisher(self, reader: DataReader, topic: str, kind: Kind) -> str:
-        """What the domain shows when no publisher of ``topic`` matched: what to check."""
-        name = reader.topic.name
-        ours = KIND_TYPES[kind].__idl_typename__
-        own = str(self._participant.guid)
-        peers = [p for p in BuiltinDataReader(self._participant, BuiltinTopicDcpsParticipant).read(N=256)
-                 if str(p.key) != own]
-        same_topic = [p for p in BuiltinDataReader(self._participant, BuiltinTopicDcpsPublication).read(N=1024)
-                      if p.topic_name == name]
-        head = (f"no ROS 2 publisher of {topic} ({ros_type_name(KIND_TYPES[kind])}, DDS topic {name}) on DDS domain "
-                f"{self.domain_id} (ROS_DOMAIN_ID) within {self.connect_timeout:g} s: ")
-        if not peers:
-            return head + ("no other DDS participant answered at all. Check that the publishing side runs, that it "
-                           "uses the same ROS_DOMAIN_ID, and that discovery reaches it (multicast between the "
-                           "machines, or its address in CYCLONEDDS_URI's Peers)")
-        others = sorted({p.type_name for p in same_topic if p.type_name != ours})
-        if others:
-            return head + (f"{len(same_topic)} publisher(s) of that topic have the type {', '.join(others)}, not "
-                           f"{ours}: both sides must use the same message")
-        if same_topic:
-            incompatible = reader.get_requested_incompatible_qos_status()
-            return head + (f"{len(same_topic)} publisher(s) of that topic did not match "
-                           f"(incompatible QoS seen {incompatible.total_count} time(s), last policy id "
-                           f"{incompatible.last_policy_id}): they must be reliable")
-        return head + (f"{len(peers)} DDS participant(s) are on the domain but none publishes that topic. Check the "
-                       f"topic name on the publishing side (ros2 topic list)")
+    def _where(self, topic: str, kind: Kind) -> str:
+        dds = dds_topic_name(topic, self.node_name)
+        return f"ROS 2 topic {topic} ({ros_type_name(KIND_TYPES[kind])}, DDS topic {dds})"
 
     def _take_loop(self) -> None:
         while not self._closed:
@@ -255,10 +310,13 @@ class Ros2Bus(Bus):
         self._waitset.set_trigger(True)
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=5)
-        # Deleting the participant deletes its readers and writers and tells the peers at once, rather
-        # than when the garbage collector gets to it.
-        participant, self._participant = self._participant, None
-        self._writers.clear()
-        self._readers.clear()
-        self._topics.clear()
-        participant.__del__()
+        with self._lock:
+            # children first: a reader's deletion would take its condition with it
+            entities = [*self._writers, *self._readers, *(reader for reader, *_ in self._readers.values()),
+                        self._waitset, *self._topics.values()]
+            self._writers.clear()
+            self._readers.clear()
+            self._topics.clear()
+        for entity in entities:
+            _delete(entity)
+        _Shared.release(self.domain_id)

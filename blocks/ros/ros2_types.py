@@ -202,6 +202,8 @@ def _fields(value: dict, names: tuple[str, ...], what: str) -> None:
 
 
 def _header(h: dict) -> Header:
+    if "seq" in h:  # a ROS 1 header's (a message passed on from a ROS 1 bus): ROS 2 has none
+        h = {k: v for k, v in h.items() if k != "seq"}
     _fields(h, ("stamp_ns", "frame_id"), "header")
     sec, nanosec = divmod(int(h["stamp_ns"]), NS_PER_S)
     if not -2**31 <= sec < 2**31:

@@ -78,7 +78,7 @@ def test_ros2_flowears_subscriber_reads_flowears_publisher(ros2_env: dict) -> No
     assert [plain(m) for m in got] == [plain(sent)] * 3
 
 
-def test_ros2_no_publisher_is_a_clear_error_in_bounded_time(ros2_env: dict) -> None:
+def test_ros2_no_peer_is_a_clear_error_in_bounded_time(ros2_env: dict) -> None:
     from flowears.blocks.ros.bus import BusUnavailable
 
     bus = _bus("station", timeout=0.5)
@@ -96,19 +96,39 @@ def test_ros2_no_publisher_is_a_clear_error_in_bounded_time(ros2_env: dict) -> N
     assert 0.5 <= elapsed < 3.0
 
 
-def test_ros2_same_topic_other_type_is_named(ros2_env: dict) -> None:
-    from flowears.blocks.ros.bus import BusUnavailable
-
+def test_ros2_peer_without_the_topic_leaves_the_subscription_waiting(ros2_env: dict, caplog) -> None:
+    # As in ROS 1 with a master: the publisher may start later, so subscribing goes on, with a warning.
     topic = f"{ros2_env['prefix']}/audio"
-    other, bus = _bus("other"), _bus("station", timeout=1.0)
+    peer = Peer(ros2_env["env"], {f"{ros2_env['prefix']}/other": "pose"})
+    got = []
+    bus = _bus("station", timeout=0.5)
     try:
-        other.publisher(topic, "pose")
-        with pytest.raises(BusUnavailable, match="have the type geometry_msgs::msg::dds_::PoseStamped_, not "
-                                                 "audio_utils_msgs::msg::dds_::AudioFrame_"):
+        with caplog.at_level("WARNING", logger="flowears.blocks.ros.ros2"):
+            bus.subscribe(topic, "audio", got.append)
+        assert "none publishes it yet" in caplog.text and f"domain {ros2_env['domain']}" in caplog.text
+        late = _bus("robot")   # the same process's participant: matches at once
+        late.publisher(topic, "audio")(sample_messages()["audio"])
+        deadline = time.monotonic() + 5
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.01)
+        late.close()
+    finally:
+        bus.close()
+        peer.stop()
+    assert [plain(m) for m in got] == [plain(sample_messages()["audio"])]
+
+
+def test_ros2_same_topic_other_type_is_named(ros2_env: dict) -> None:
+    topic = f"{ros2_env['prefix']}/audio"
+    peer = Peer(ros2_env["env"], {}, writers={topic: "pose"})
+    bus = _bus("station", timeout=5.0)
+    try:
+        with pytest.raises(ValueError, match="have the type geometry_msgs::msg::dds_::PoseStamped_, not "
+                                             "audio_utils_msgs::msg::dds_::AudioFrame_"):
             bus.subscribe(topic, "audio", lambda m: None)
     finally:
-        other.close()
         bus.close()
+        peer.stop()
 
 
 @pytest.mark.parametrize("value, match", [("seven", "is not a number"), ("400", "outside 0..232")])

@@ -8,7 +8,7 @@ custom message definitions are registered in its ROS 2 typestores from their ``.
 Run as a script, it is that other process: ``python test_ros2_support.py TOPIC:KIND ...`` subscribes
 with plain Cyclone DDS (no flowears code), prints ``matched TOPIC`` once a publisher matched, one
 JSON line per message with the raw CDR bytes as they came off the wire, and exits when its stdin
-closes.
+closes; ``+TOPIC:KIND`` creates a writer of that topic instead (which publishes nothing).
 """
 
 from __future__ import annotations
@@ -167,8 +167,9 @@ def sample_messages(prefix: str = "") -> dict[str, dict]:
 class Peer:
     """The other process: a plain Cyclone DDS reader of some topics (see the module's docstring)."""
 
-    def __init__(self, env: dict, topics: dict[str, str]) -> None:
-        self.proc = subprocess.Popen([sys.executable, str(Path(__file__)), *(f"{t}:{k}" for t, k in topics.items())],
+    def __init__(self, env: dict, topics: dict[str, str], writers: dict[str, str] | None = None) -> None:
+        specs = [f"{t}:{k}" for t, k in topics.items()] + [f"+{t}:{k}" for t, k in (writers or {}).items()]
+        self.proc = subprocess.Popen([sys.executable, str(Path(__file__)), *specs],
                                      env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True)
         self.lines: list[dict] = []
@@ -219,6 +220,7 @@ def _peer_main(specs: list[str]) -> None:
     from cyclonedds._clayer import ddspy_take  # the raw bytes of each sample, undecoded
     from cyclonedds.core import InstanceState, SampleState, ViewState
     from cyclonedds.domain import DomainParticipant
+    from cyclonedds.pub import DataWriter
     from cyclonedds.qos import Policy, Qos
     from cyclonedds.sub import DataReader
     from cyclonedds.topic import Topic
@@ -227,9 +229,12 @@ def _peer_main(specs: list[str]) -> None:
     from flowears.blocks.ros.ros2_types import KIND_TYPES  # for the DDS type names only: nothing decodes here
 
     participant = DomainParticipant(int(os.environ["ROS_DOMAIN_ID"]))
-    readers = []
+    readers, writers = [], []
     for spec in specs:
         topic, kind = spec.rsplit(":", 1)
+        if topic.startswith("+"):
+            writers.append(DataWriter(participant, Topic(participant, "rt" + topic[1:], KIND_TYPES[kind])))
+            continue
         qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(1000),
                   Policy.Durability.TransientLocal if topic == "/tf_static" else Policy.Durability.Volatile,
                   Policy.DataRepresentation(use_cdrv0_representation=True))
