@@ -10,7 +10,10 @@ conventions of ROS 2's DDS middlewares, so ``ros2 topic echo``, rviz and rosbag2
 - QoS: reliable, keep last ``depth``, volatile; transient local for a latched publisher (as
   ``/tf_static``), and a subscriber of ``/tf_static`` asks for it too.
 
-Discovery needs no master, so publishing never waits for anyone.  A subscriber gives discovery
+Discovery needs no master, so publishing never waits for anyone missing; but a new publisher
+waits (``MATCH_KNOWN``, 1 s at most) for the subscribers of its topic the participant already
+knows of to match it, so they get its first messages (DDS matches a new writer asynchronously,
+and a volatile writer's messages before that are lost to them).  A subscriber gives discovery
 up to ``connect_timeout`` to match a publisher of its topic and tells apart what it saw instead:
 no other participant on the domain at all (:class:`BusUnavailable`: the ROS 2 counterpart of "no
 master", with the domain and what to check), that topic published with another type
@@ -31,7 +34,12 @@ import threading
 import time
 from collections.abc import Callable
 
-from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsParticipant, BuiltinTopicDcpsPublication
+from cyclonedds.builtin import (
+    BuiltinDataReader,
+    BuiltinTopicDcpsParticipant,
+    BuiltinTopicDcpsPublication,
+    BuiltinTopicDcpsSubscription,
+)
 from cyclonedds.core import DDSException, InstanceState, ReadCondition, SampleState, ViewState, WaitSet
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
@@ -51,6 +59,8 @@ MAX_DOMAIN_ID = 232
 FLUSH_SECONDS = 2.0
 #: Seconds a subscriber that sees peers, but no publisher of its topic, waits for one to match.
 PEER_GRACE = 2.0
+#: Seconds a new publisher waits for the subscribers of its topic already discovered to match it.
+MATCH_KNOWN = 1.0
 _TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _ALL = SampleState.Any | ViewState.Any | InstanceState.Any
 
@@ -192,12 +202,30 @@ class Ros2Bus(Bus):
         """A function publishing one message dictionary of ``kind`` on ``topic`` (transient local if ``latched``)."""
         writer = DataWriter(self._participant, self._topic(topic, kind), qos=_qos(depth, latched))
         self._writers.append(writer)
+        self._match_known_readers(writer)
 
         def publish(message: Message) -> None:
             writer.write(to_idl(kind, message))
 
         publish.connections = lambda: writer.get_publication_matched_status().current_count  # type: ignore[attr-defined]
         return publish
+
+    def _match_known_readers(self, writer: DataWriter) -> None:
+        subscriptions = BuiltinDataReader(self._participant, BuiltinTopicDcpsSubscription)
+        try:
+            own = str(self._participant.guid)
+            known = {str(s.key) for s in subscriptions.read(N=1024)
+                     if s.topic_name == writer.topic.name and str(s.participant_key) != own}
+        finally:
+            _delete(subscriptions)
+        deadline = time.monotonic() + min(MATCH_KNOWN, self.connect_timeout)
+        # An incompatible reader never matches: hence the bound.
+        while known and time.monotonic() < deadline:
+            for handle in writer.get_matched_subscriptions():
+                data = writer.get_matched_subscription_data(handle)
+                if data is not None:
+                    known.discard(str(data.key))
+            time.sleep(0.005)
 
     def subscribe(self, topic: str, kind: Kind, callback: Callable[[Message], None], *, depth: int = 100) -> None:
         """Call ``callback`` with each message of ``kind`` on ``topic``, from the bus's thread.
