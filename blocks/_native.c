@@ -1,6 +1,6 @@
 /* flowears.blocks._native: the block library's C kernels (blocks/loc/_refine.c, blocks/sep/_average.c,
- * blocks/sep/_gss.c), one shared library that setuptools builds as an extension module.  Python reaches the
- * kernels through ctypes (blocks/native.py); this module itself exports nothing.
+ * blocks/sep/_gss.c, blocks/sep/_postfilter.c), one shared library that setuptools builds as an extension
+ * module.  Python reaches the kernels through ctypes (blocks/native.py); this module itself exports nothing.
  */
 #include <Python.h>
 

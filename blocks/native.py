@@ -1,12 +1,13 @@
 """The block library's C kernels (``flowears.blocks._native``), loaded through ctypes.
 
 One shared library built by ``pip install -e .`` (setup.py) from ``blocks/_native.c``, ``blocks/loc/_refine.c``,
-``blocks/sep/_average.c`` and ``blocks/sep/_gss.c``; optional: without a compiler every block runs its numpy
-path, as it does with ``FLOWEARS_NATIVE=0`` in the environment.  Each kernel reproduces a numpy function's
-operations in their order (built without fused multiply-adds, except where numpy's own loops fuse them: the
-complex products of ``_gss.c``, checked at start-up), so both paths give the same bits; the tests compare them.  ctypes
-and not numba: importing numba and loading its cached code costs about 1 CPU-second in every process, half
-of what ManyEars C spends on a whole 10 s recording; this library loads in a millisecond.
+``blocks/sep/_average.c``, ``blocks/sep/_gss.c`` and ``blocks/sep/_postfilter.c``; optional: without a
+compiler every block runs its numpy path, as it does with ``FLOWEARS_NATIVE=0`` in the environment.  Each
+kernel reproduces a numpy function's operations in their order (built without fused multiply-adds, except
+where numpy's own loops fuse them: the complex products of ``_gss.c``, checked at start-up), so both paths
+give the same bits; the tests compare them.  ctypes and not numba: importing numba and loading its cached
+code costs about 1 CPU-second in every process, half of what ManyEars C spends on a whole 10 s recording;
+this library loads in a millisecond.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ SIGNATURES = {
     "flowears_gss_adapt": [_P, _P, _P, _P, _P, _I, _I, _I, ctypes.c_double, ctypes.c_float, ctypes.c_float,
                            ctypes.c_float, ctypes.c_int],
     "flowears_gss_fused_available": [],
+    "flowears_pf_recursion": [_P, _I, _I, _P, _P, _P, _P, _P, _P],
 }
 
 

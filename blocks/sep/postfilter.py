@@ -277,6 +277,16 @@ class MultiSourcePostFilter:
         p = 1 / (1 + odds * (1 + xi) * np.exp(-v))
         return np.exp(self.log_gmin + p * (log_gh1 - self.log_gmin))
 
+    def _log_gain(self, xi: np.ndarray, v: np.ndarray, pw: np.ndarray, xs: np.ndarray, sh1: np.ndarray,
+                  r: np.ndarray, t1: np.ndarray, log_gh1: np.ndarray, a_zeta: np.float32) -> np.ndarray:
+        """The frame's log LSA gain (into ``log_gh1``), clean-speech power ``sh1`` and smoothed ``xs``, in place."""
+        np.log(r, out=t1)
+        t1 += self.half_e1(v)
+        np.minimum(t1, 0, out=log_gh1)                                 # LSA gain under speech presence
+        np.multiply(np.exp(np.multiply(log_gh1, 2, out=t1), out=t1), pw, out=sh1)
+        xs += np.multiply(np.subtract(xi, xs, out=t1), a_zeta, out=t1)
+        return log_gh1
+
     def _run(self, y: np.ndarray, act: np.ndarray, z: np.ndarray, gain: np.ndarray) -> None:
         """Frames ``y`` ``(L, S, K)`` during which the slots ``act`` hold the same sources.
 
@@ -291,7 +301,7 @@ class MultiSourcePostFilter:
         # + 1e-30: every recursive power settles at or above it in silence, never subnormal (slow).
         power = (yr * np.conj(yr)).real + _TINY
         smoothed = smooth(power, self.b_mcra)
-        st = self.state[:, act]
+        st = np.ascontiguousarray(self.state[:, act])   # (the C step reads it as one C-order block)
         count = self.count[act]
         restart = (count + np.arange(frames)[:, None]) % self.window_frames == 0      # (L, S')
         any_restart = restart.any(axis=1).tolist()
@@ -300,8 +310,22 @@ class MultiSourcePostFilter:
         g_all = np.empty((frames, n, self.k), np.float32) if reverb else None
         zs, r, sh1, xs = st[_Z], st[_R], st[_SH1], st[_XIS]
         eta, c_z, a_pmin, a_zeta = self.eta, self._c_z, self.alpha_p_min, self.alpha_zeta
+        lib = None if reverb else native.library()
+        if lib is not None:   # the kernel reads C-order blocks (a gather along the slots is not one)
+            consts = np.array([*self._c_mcra, _TINY, c_z, self.eta, a_pmin, _XI_MIN], np.float32)
+            flags = restart.astype(np.uint8)
+            power, smoothed = np.ascontiguousarray(power), np.ascontiguousarray(smoothed)
         for i in range(frames):
             pw = power[i]
+            if lib is not None:   # the same steps in C, up to v (_postfilter.c)
+                xi, v = xi_all[i], v_all[i]
+                native.check(lib.flowears_pf_recursion(st.ctypes.data, n, self.k, pw.ctypes.data,
+                                                       smoothed[i].ctypes.data,
+                                                       flags[i].ctypes.data if any_restart[i] else None,
+                                                       consts.ctypes.data, xi.ctypes.data, v.ctypes.data))
+                self._log_gain(xi, v, pw, xs, sh1, r, b["t1"], lg_all[i], a_zeta)
+                xs_all[i] = xs
+                continue
             self._mcra(st, pw, smoothed[i], restart[i] if any_restart[i] else None, b)
             # Noise: stationary + leakage of the other sources (+ reverberation of the own past output).
             zs += np.multiply(np.subtract(pw, zs, out=t1), c_z, out=t1)
@@ -323,11 +347,7 @@ class MultiSourcePostFilter:
             np.maximum(xi, _XI_MIN, out=xi)
             np.divide(xi, np.add(1, xi, out=t1), out=r)
             v = np.multiply(gamma, r, out=v_all[i])
-            np.log(r, out=t1)
-            t1 += self.half_e1(v)
-            log_gh1 = np.minimum(t1, 0, out=lg_all[i])                 # LSA gain under speech presence
-            np.multiply(np.exp(np.multiply(log_gh1, 2, out=t1), out=t1), pw, out=sh1)
-            xs += np.multiply(np.subtract(xi, xs, out=t1), a_zeta, out=t1)
+            log_gh1 = self._log_gain(xi, v, pw, xs, sh1, r, t1, lg_all[i], a_zeta)
             if reverb:  # the gain feeds the next frame's reverberation estimate
                 g_all[i] = self._gain(xs, xi, v, log_gh1)
                 st[_POUT] = g_all[i] * g_all[i] * pw
