@@ -51,9 +51,35 @@ class Config:
     wall: list[float] = field(default_factory=list)
 
 
+# ``flowears.blocks`` is the tree's ``blocks/`` folder (setup.py's package_dir), which PYTHONPATH alone does not
+# map: an editable install maps it to the one tree it was made from, whichever tree ``flowears`` came from.  The
+# commands run with this ``sitecustomize`` first on their path, which maps it to the ``blocks/`` beside the
+# ``flowears`` imported, so that a baseline tree runs its own blocks.
+BLOCKS_FINDER = """
+import importlib.abc, importlib.util, os, sys
+
+
+class _TreeBlocks(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        fe = sys.modules.get("flowears")
+        if name != "flowears.blocks" or fe is None or not getattr(fe, "__file__", None):
+            return None
+        d = os.path.join(os.path.dirname(os.path.dirname(fe.__file__)), "blocks")
+        init = os.path.join(d, "__init__.py")
+        if not os.path.isfile(init):
+            return None
+        return importlib.util.spec_from_file_location(name, init, submodule_search_locations=[d])
+
+
+sys.meta_path.insert(0, _TreeBlocks())
+"""
+_SHIM: list[Path] = []   # the folder holding that sitecustomize.py, once written
+
+
 def tree_env(tree: Path) -> dict[str, str]:
     """The environment of a command that runs flowears from source tree ``tree``."""
-    return dict(os.environ, PYTHONPATH=str(tree))
+    path = [str(tree)] + [str(p) for p in _SHIM]
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(path))
 
 
 def run_timed(command: list[str], tree: Path = ROOT) -> tuple[float, float]:
@@ -179,6 +205,9 @@ def main() -> None:
     harness = build_manyears(ns.build, ns.manyears_git, ns.build_script)
     with tempfile.TemporaryDirectory(prefix="flowears-peers-") as tmp:
         work = Path(tmp)
+        (work / "shim").mkdir()
+        (work / "shim" / "sitecustomize.py").write_text(BLOCKS_FINDER)
+        _SHIM[:] = [work / "shim"]
         t0 = time.perf_counter()
         inputs = simulate_inputs(ns.scene, work)
         print(f"inputs simulated in {time.perf_counter() - t0:.0f} s: {ns.scene.name}, cube8 and uma16")
