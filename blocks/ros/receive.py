@@ -109,10 +109,11 @@ class Reassembler:
                 out.append(gap)
                 self.next = first
             x = self.pending.pop(first)
-            start = self.next - first      # within the tolerance a message may overlap the last one
-            if start < len(x):
-                out.append(x[start:] if start > 0 else x)
-                self.next += len(x) - max(start, 0)
+            if first < self.next - tol:    # overlaps what went out (two messages stamped alike)
+                self.counts.late += 1
+                continue
+            out.append(x)                  # within the tolerance: on time, where the last one ended
+            self.next += len(x)
         return out
 
 

@@ -141,7 +141,7 @@ def message_class(ros_type: str) -> type:
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
-def signal(n0: int, n: int, channels: int) -> np.ndarray:
+def ramp(n0: int, n: int, channels: int) -> np.ndarray:
     """``(n, channels)`` float32 test signal from timeline sample ``n0``: each sample tells its place."""
     i = np.arange(n0, n0 + n)[:, None]
     c = np.arange(channels)[None, :]
@@ -217,7 +217,7 @@ def listen(out_path: str, specs: list[str]) -> None:
 
 def publish(topic: str, plan_path: str) -> None:
     """Publish the plan's messages: ``{"channels", "rate", "format", "length", "t0_ns", "order": [k...],
-    "jitter_ns": {k: ns}}``; message ``k`` holds timeline samples ``k*length ..`` of :func:`signal`."""
+    "jitter_ns": {k: ns}}``; message ``k`` holds timeline samples ``k*length ..`` of :func:`ramp`."""
     _ros()
     import rospy
 
@@ -231,7 +231,7 @@ def publish(topic: str, plan_path: str) -> None:
     c, rate, length = plan["channels"], plan["rate"], plan["length"]
     dtype = {"float": "<f4", "signed_16": "<i2"}[plan.get("format", "float")]
     for k in plan["order"]:
-        x = signal(k * length, length, c)
+        x = ramp(k * length, length, c)
         data = (x if dtype == "<f4" else np.rint(x * 32768).astype("<i2")).astype(dtype).tobytes()
         msg = cls()
         stamp = plan["t0_ns"] + round(k * length * 1e9 / rate) + plan.get("jitter_ns", {}).get(str(k), 0)

@@ -1,0 +1,115 @@
+"""Bad input on ROS 1: no master, lost, reordered, late and duplicated messages, the wrong channel count or
+rate, no publisher, Ctrl-C while waiting.  Each runs a small receiving graph (``ros.AudioSource`` into a WAV)
+against a real roscore and a plain rospy publisher (``ros1_helpers.py publish``) in other processes."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile as sf
+from ros1_helpers import flowears, free_port, helper, ramp, require_ros1, wait_line
+
+RATE, LENGTH, CHANNELS = 16000, 160, 2
+GRAPH = f"""flowears: 1
+blocks:
+  src: {{type: ros.AudioSource, node: rx, channels: {CHANNELS}, sample_rate: {RATE}, hop: {LENGTH},
+        stall_timeout: 1.0, wait: 30}}
+  out: {{type: io.WavSink, path: rx.wav}}
+connect:
+  - src -> out
+"""
+
+
+def _graph(tmp_path: Path) -> Path:
+    (tmp_path / "rx.yaml").write_text(GRAPH)
+    return tmp_path / "rx.yaml"
+
+
+def _receive(tmp_path: Path, env: dict, plan: dict, *sets: str) -> tuple[int, str, Path]:
+    """Run the receiving graph while the publisher sends ``plan``; its exit code, stderr and run folder."""
+    (tmp_path / "plan.json").write_text(json.dumps({"channels": CHANNELS, "rate": RATE, "length": LENGTH,
+                                                    "t0_ns": 1_700_000_000_000_000_000, **plan}))
+    run = flowears("run", str(_graph(tmp_path)), "-o", str(tmp_path / "out"), *sets, env=env, cwd=tmp_path)
+    pub = helper("publish", "/audio", str(tmp_path / "plan.json"), env=env, cwd=tmp_path)
+    wait_line(pub, "published")
+    pub.wait(30)
+    _, err = run.communicate(timeout=60)
+    return run.returncode, err, tmp_path / "out"
+
+
+def test_ros1_no_master_is_named_with_a_bounded_retry(tmp_path: Path) -> None:
+    require_ros1()
+    port = free_port()
+    env = {**__import__("os").environ, "ROS_MASTER_URI": f"http://127.0.0.1:{port}", "ROS_HOME": str(tmp_path)}
+    t = time.monotonic()
+    run = flowears("run", str(_graph(tmp_path)), "-o", str(tmp_path / "out"), "--set", "src.connect_timeout=1.5",
+                   env=env, cwd=tmp_path)
+    _, err = run.communicate(timeout=60)
+    took = time.monotonic() - t
+    assert run.returncode == 1, err
+    assert f"no ROS master at http://127.0.0.1:{port}" in err and "attempts over 1.5 s" in err, err
+    assert "roscore" in err and "ROS_MASTER_URI" in err
+    assert took < 15, took
+
+
+def test_ros1_lost_reordered_late_messages_are_counted_and_placed_by_stamp(roscore: dict, tmp_path: Path) -> None:
+    order = [k for k in range(60) if k not in (5, 10, 30, 31, 32, 20, 50)]
+    order.insert(order.index(21) + 1, 20)          # 20 after 21: put back in place
+    order.insert(order.index(56) + 1, 50)          # 50 after 56: within the 0.1 s window, put back
+    order.insert(order.index(40) + 1, 40)          # 40 twice: the second dropped
+    order.append(5)                                # 5 at the very end: its place is silence by then
+    jitter = {"3": 60_000, "7": -60_000}           # about one sample of jitter: taken as on time
+    code, err, out = _receive(tmp_path, roscore, {"order": order, "jitter_ns": jitter})
+    assert code == 0, err
+    got, rate = sf.read(str(out / "rx.wav"), dtype="float32")
+    assert rate == RATE and got.shape == (60 * LENGTH, CHANNELS)
+    want = ramp(0, 60 * LENGTH, CHANNELS)
+    for k in (5, 10, 30, 31, 32):
+        want[k * LENGTH:(k + 1) * LENGTH] = 0     # silence where they were, nothing shifted
+    np.testing.assert_array_equal(got, want)
+    src = json.loads((out / "run.json").read_text())["live"]["sources"]["src"]
+    assert (src["messages"], src["gaps"], src["dropped_messages"], src["gap_samples"]) == (len(order), 3, 5, 800)
+    assert (src["reordered_messages"], src["late_messages"]) == (2, 2)
+    assert "5 messages missing (3 gaps, 800 samples of silence" in err, err
+
+
+@pytest.mark.parametrize("plan, words", [
+    ({"channels": 4, "order": [0, 1, 2]}, ["a message has 4 channels at 16000 Hz", "expects 2 channels"]),
+    ({"msg_rate": 8000, "order": [0, 1, 2]}, ["at 8000 Hz", "expects 2 channels (channels) at 16000 Hz"]),
+], ids=["channels", "rate"])
+def test_ros1_wrong_channel_count_or_rate_names_the_topic(roscore: dict, tmp_path: Path, plan: dict,
+                                                          words: list[str]) -> None:
+    code, err, _ = _receive(tmp_path, roscore, plan)
+    assert code == 1, err
+    assert "topic audio" in err, err
+    for w in words:
+        assert w in err, err
+
+
+def test_ros1_no_publisher_within_wait_is_an_error(roscore: dict, tmp_path: Path) -> None:
+    run = flowears("run", str(_graph(tmp_path)), "-o", str(tmp_path / "out"), "--set", "src.wait=1",
+                   env=roscore, cwd=tmp_path)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 1, err
+    assert "no audio on topic audio within 1 s" in err and "rostopic info audio" in err, err
+
+
+def test_ros1_ctrl_c_while_waiting_stops_at_once_with_outputs_closed(roscore: dict, tmp_path: Path) -> None:
+    run = flowears("run", str(_graph(tmp_path)), "-o", str(tmp_path / "out"), env=roscore, cwd=tmp_path)
+    deadline = time.monotonic() + 30
+    while not (tmp_path / "out" / "rx.wav").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)                          # every block started: the source waits for audio
+    time.sleep(0.5)
+    t = time.monotonic()
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=30)
+    assert run.returncode == 130, err
+    assert time.monotonic() - t < 5
+    info = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert info["status"] == "interrupted"
+    assert sf.info(str(tmp_path / "out" / "rx.wav")).frames == 0
