@@ -26,9 +26,9 @@ def encode(samples: np.ndarray, fmt: str) -> bytes:
     dtype, scale = FORMATS[fmt]
     if scale == 1.0:
         return np.ascontiguousarray(samples, dtype).tobytes()
-    # round to nearest, and saturate rather than wrap around
-    top = scale - 1.0
-    return np.clip(np.rint(samples * scale), -scale, top).astype(dtype).tobytes()
+    # round to nearest, and saturate rather than wrap around; in float64, where 2**31 - 1 is exact
+    scaled = np.rint(np.asarray(samples, np.float64) * scale)
+    return np.clip(scaled, -scale, scale - 1.0).astype(dtype).tobytes()
 
 
 def decode(data: bytes, fmt: str, channels: int) -> np.ndarray:
