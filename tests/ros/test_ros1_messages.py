@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -14,12 +15,14 @@ MANYEARS_MD5 = "001908c0eeb8958ce0b3f7443ad1ff4d"
 
 
 @pytest.fixture(scope="module")
-def ros1(tmp_path_factory: pytest.TempPathFactory):
+def ros1():
     require_ros1()
     from flowears.blocks.ros import ros1, ros1_msgs
 
+    path = list(sys.path)
     ros1_msgs.import_ros1()
-    return ros1
+    yield ros1
+    sys.path[:] = path     # Debian's dist-packages out again: later tests import only their own packages
 
 
 def test_ros1_manyears_message_has_manyears_ros_md5(ros1) -> None:
