@@ -104,6 +104,7 @@ class AudioSource(Source):
         try:
             self._bus.subscribe(self.topic, "audio", self._receive, depth=1000)
         except ValueError as exc:
+            self.stop()    # the scheduler stops only the blocks that started
             raise BlockError(f"cannot subscribe to {self.topic}: {exc}") from None
 
     def _expectation(self) -> str:

@@ -9,7 +9,9 @@ interrupted) loses nothing it published.
 
 from __future__ import annotations
 
+import atexit
 import os
+import signal
 import threading
 import time
 import warnings
@@ -36,6 +38,8 @@ DEFAULT_MASTER = "http://localhost:11311"
 
 _node_lock = threading.Lock()
 _node: dict[str, Any] = {}    # the process's one rospy node: {"name": ..., "master": ...}
+_open = [0]                   # buses not closed yet
+_exiting = [False]            # the interpreter is exiting (rospy shuts down then too)
 
 
 def master_uri() -> str:
@@ -99,7 +103,17 @@ def _init_node(node_name: str, timeout: float) -> None:
         wait_for_master(uri, timeout, f"/{node_name}")
         # flowears handles SIGINT and SIGTERM itself (every output closed): rospy must not take them
         rospy.init_node(node_name, anonymous=False, disable_signals=True)
+        rospy.on_shutdown(_shut_down_from_outside)
+        atexit.register(_exiting.__setitem__, 0, True)   # runs before rospy's own exit hook (last in, first out)
         _node.update(name=rospy.get_name(), master=uri)
+
+
+def _shut_down_from_outside() -> None:
+    # rosnode kill, or a node started elsewhere with our name, shuts rospy down: the run then stops as on
+    # SIGTERM (every output closed) instead of going on with a dead node; at the process's normal exit
+    # every bus is closed already and this does nothing
+    if _open[0] > 0 and not _exiting[0]:
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 class Ros1Bus(Bus):
@@ -120,6 +134,7 @@ class Ros1Bus(Bus):
         self.node = _node["name"]
         self._handles: list[Any] = []
         self._closed = False
+        _open[0] += 1
 
     def publisher(self, topic: str, kind: Kind, *, latched: bool = False, depth: int = 100) -> Publish:
         import rospy
@@ -161,12 +176,14 @@ class Ros1Bus(Bus):
             return
         seen = types.get(resolved)
         if seen and seen != "*" and seen != cls._type:
-            raise ValueError(f"topic {resolved} carries {seen} messages, not {cls._type} (md5 {cls._md5sum})")
+            raise ValueError(f"topic {resolved} carries {seen} messages, not {cls._type} (md5 {cls._md5sum}); "
+                             f"the master keeps a topic's type until it restarts")
 
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
+        _open[0] -= 1
         for handle in self._handles:
             try:
                 handle.unregister()

@@ -5,7 +5,9 @@ against a real roscore and a plain rospy publisher (``ros1_helpers.py publish``)
 from __future__ import annotations
 
 import json
+import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -45,7 +47,7 @@ def _receive(tmp_path: Path, env: dict, plan: dict, *sets: str) -> tuple[int, st
 def test_ros1_no_master_is_named_with_a_bounded_retry(tmp_path: Path) -> None:
     require_ros1()
     port = free_port()
-    env = {**__import__("os").environ, "ROS_MASTER_URI": f"http://127.0.0.1:{port}", "ROS_HOME": str(tmp_path)}
+    env = {**os.environ, "ROS_MASTER_URI": f"http://127.0.0.1:{port}", "ROS_HOME": str(tmp_path)}
     t = time.monotonic()
     run = flowears("run", str(_graph(tmp_path)), "-o", str(tmp_path / "out"), "--set", "src.connect_timeout=1.5",
                    env=env, cwd=tmp_path)
@@ -113,3 +115,35 @@ def test_ros1_ctrl_c_while_waiting_stops_at_once_with_outputs_closed(roscore: di
     info = json.loads((tmp_path / "out" / "run.json").read_text())
     assert info["status"] == "interrupted"
     assert sf.info(str(tmp_path / "out" / "rx.wav")).frames == 0
+
+
+def test_ros1_topic_of_another_type_is_named(roscore: dict, tmp_path: Path) -> None:
+    # a topic of its own: the master remembers a topic's type after its publishers leave
+    other = subprocess.Popen(["rostopic", "pub", "-r", "5", "/typed", "std_msgs/String", "data: hi"], env=roscore,
+                             cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 20
+        while "/typed" not in subprocess.run(["rostopic", "list"], env=roscore, capture_output=True,
+                                             text=True).stdout and time.monotonic() < deadline:
+            time.sleep(0.1)
+        run = flowears("run", str(_graph(tmp_path)), "-o", str(tmp_path / "out"), "--set", "src.topic=typed",
+                       env=roscore, cwd=tmp_path)
+        _, err = run.communicate(timeout=60)
+    finally:
+        os.killpg(other.pid, signal.SIGINT)
+        other.wait(10)
+    assert run.returncode == 1, err
+    assert "cannot subscribe to typed: topic /typed carries std_msgs/String messages, not audio_utils/AudioFrame" \
+        in err, err
+
+
+def test_ros1_rosnode_kill_stops_the_run_as_sigterm(roscore: dict, tmp_path: Path) -> None:
+    run = flowears("run", str(_graph(tmp_path)), "-o", str(tmp_path / "out"), env=roscore, cwd=tmp_path)
+    deadline = time.monotonic() + 30
+    while not (tmp_path / "out" / "rx.wav").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    kill = subprocess.run(["rosnode", "kill", "/rx"], env=roscore, capture_output=True, text=True, timeout=30)
+    assert kill.returncode == 0, kill.stderr
+    _, err = run.communicate(timeout=30)
+    assert run.returncode == 143, err
+    assert json.loads((tmp_path / "out" / "run.json").read_text())["status"] == "interrupted"
