@@ -65,6 +65,11 @@ _TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _ALL = SampleState.Any | ViewState.Any | InstanceState.Any
 
 
+class NoPeer(BusUnavailable, ValueError):
+    """No other DDS participant on the domain: a :class:`BusUnavailable` that is also a ``ValueError``,
+    so a block that reports a subscription's ``ValueError`` to the user reports this one too."""
+
+
 def domain_id() -> int:
     """The DDS domain of ``ROS_DOMAIN_ID`` (0 when unset), checked."""
     raw = os.environ.get("ROS_DOMAIN_ID", "").strip()
@@ -234,7 +239,7 @@ class Ros2Bus(Bus):
 
         Raises
         ------
-        BusUnavailable
+        NoPeer
             No other DDS participant answered on the domain within ``connect_timeout``.
         ValueError
             ``topic`` is published with another message type (or is not a valid name).
@@ -275,7 +280,7 @@ class Ros2Bus(Bus):
                 raise ValueError(f"{self._where(topic, kind)}: {len(same_topic)} publisher(s) of that topic have the "
                                  f"type {', '.join(others)}, not {ours}: both sides must use the same message")
             if not peers and waited > self.connect_timeout:
-                raise BusUnavailable(
+                raise NoPeer(
                     f"{self._where(topic, kind)}: no other DDS participant answered on DDS domain {self.domain_id} "
                     f"(ROS_DOMAIN_ID) within {self.connect_timeout:g} s. Check that the publishing side runs, that "
                     f"it uses the same ROS_DOMAIN_ID, and that discovery reaches it (multicast between the machines, "

@@ -5,8 +5,9 @@ the ``.msg`` order with the ``.msg`` types, so a struct's CDR (XCDR1, little end
 ROS 2 node writes; ``tests/ros/test_ros2_types.py`` compares them with ``rosbags``.  ``to_idl`` and
 ``from_idl`` turn the bus's dictionaries (``bus.py``) into structs and back.
 
-``uint8[]`` (``data``) is ``sequence<uint8>``; it may hold ``bytes``, which the serializer packs as
-they are.
+``uint8[]`` (``data``) is ``sequence<uint8>`` (the XTypes type information cyclonedds sends needs
+it); its CDR is then written and read as one ``bytes`` (``_bytes_on_the_wire``), the same bytes as
+one integer per byte, four times faster.
 """
 
 # No ``from __future__ import annotations``: cyclonedds reads the field types from the live
@@ -169,6 +170,28 @@ class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
 
     transforms: t.sequence[TransformStamped] = field(default_factory=list)
 
+
+def _bytes_on_the_wire(cls: type[IdlStruct], name: str) -> None:
+    """Serialize ``cls``'s ``sequence<uint8>`` field ``name`` from and to ``bytes`` in one copy.
+
+    cyclonedds packs a ``sequence<uint8>`` one Python integer at a time (0.5 ms for an 8-channel hop
+    of float audio); its machine for ``bytes`` writes the same CDR (a uint32 length, then the bytes)
+    at once.  This reaches into cyclonedds' serializer, so it is skipped when its internals differ
+    (the result is the same bytes, only slower); the rosbags tests check the bytes either way.
+    """
+    try:
+        from cyclonedds.idl._machinery import BytesMachine, PlainCdrV2SequenceOfPrimitiveMachine
+
+        cls.__idl__.populate()
+        machines = cls.__idl__.v1_machine.members_machines
+        if isinstance(machines[name], PlainCdrV2SequenceOfPrimitiveMachine):
+            machines[name] = BytesMachine()
+    except (ImportError, AttributeError, KeyError):
+        pass
+
+
+for _cls in (AudioFrame, SourceAudioFrame):
+    _bytes_on_the_wire(_cls, "data")
 
 #: Each kind's struct and its ROS 2 type name (as ``ros2 topic info`` shows it).
 KIND_TYPES: dict[str, type[IdlStruct]] = {

@@ -188,3 +188,14 @@ def test_ros2_station_names_the_topic_of_audio_with_the_wrong_channel_count(ros2
     finally:
         bus.close()
     assert "topic audio: a message has 4 channels at 48000 Hz (float), but the graph expects 8 channels" in err
+
+
+def test_ros2_station_without_any_dds_peer_says_what_to_check(ros2_env: dict, tmp_path: Path) -> None:
+    start = time.monotonic()
+    station = _flowears("run", str(STATION), "-o", str(tmp_path / "station"), *STATION_SETS,
+                        "--set", "src.connect_timeout=1", env=ros2_env["env"], cwd=tmp_path)
+    err = _finish(station, "the station", code=1)
+    assert time.monotonic() - start < 30                       # a bounded retry, not a hang
+    assert "block 'src' (ros.AudioSource) could not start: cannot subscribe to audio" in err
+    assert f"no other DDS participant answered on DDS domain {ros2_env['domain']} (ROS_DOMAIN_ID) within 1 s" in err
+    assert "internal error" not in err
