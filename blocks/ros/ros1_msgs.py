@@ -10,6 +10,7 @@ catkin workspace (only when no other installation of them is importable first).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import os
@@ -127,7 +128,8 @@ def message_module(package: str) -> ModuleType:
     return importlib.import_module(f"{package}.msg")
 
 
+@functools.cache
 def message_class(ros_type: str) -> type:
-    """The genpy class of ``"package/Name"``."""
+    """The genpy class of ``"package/Name"`` (looked up once: messages are built per frame)."""
     package, _, name = ros_type.partition("/")
     return getattr(message_module(package), name)
