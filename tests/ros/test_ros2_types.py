@@ -47,3 +47,21 @@ def test_ros2_bad_dictionaries_are_named() -> None:
         to_idl("manyears_tracked", message)
     with pytest.raises(ValueError, match="outside builtin_interfaces/Time"):
         to_idl("pose", {**sample_messages()["pose"], "header": {"stamp_ns": 2**80, "frame_id": ""}})
+
+
+def test_ros2_definitions_are_the_repos_msg_files() -> None:
+    """The ROS 2 definitions tested above are blocks/ros/msg/'s (the ROS 1 side's), packages renamed."""
+    require_ros2()
+    from pathlib import Path
+
+    from rosbags.typesys import get_types_from_msg
+
+    root = Path(__file__).resolve().parents[2] / "blocks" / "ros" / "msg"
+    renamed = {"audio_utils": "audio_utils_msgs", "odas_ros": "odas_ros_msgs"}
+    for name, text in CUSTOM_MSGS.items():
+        package, _, msg = name.split("/")
+        ros1_package = next(k for k, v in renamed.items() if v == package) if package in renamed.values() else package
+        repo_text = (root / ros1_package / f"{msg}.msg").read_text()
+        for old, new in renamed.items():
+            repo_text = repo_text.replace(f"{old}/", f"{new}/")
+        assert get_types_from_msg(repo_text, name) == get_types_from_msg(text, name), name
