@@ -1,7 +1,7 @@
 """ROS 2 through Cyclone DDS, no ROS 2 installation: what a ROS 2 node puts on the wire.
 
-A :class:`Ros2Bus` is one DDS participant on the domain ``ROS_DOMAIN_ID`` (default 0) with the
-conventions of ROS 2's DDS middlewares, so ``ros2 topic echo``, rviz and rosbag2 see its topics:
+A :class:`Ros2Bus` is a node on the DDS domain ``ROS_DOMAIN_ID`` (default 0) with the conventions
+of ROS 2's DDS middlewares, so ``ros2 topic echo``, rviz and rosbag2 see its topics:
 
 - a topic ``/a/b`` is the DDS topic ``rt/a/b`` (``a/b`` and ``~/b`` resolve as ROS 2 does, without
   a namespace);
@@ -15,8 +15,8 @@ waits (``MATCH_KNOWN``, 1 s at most) for the subscribers of its topic the partic
 knows of to match it, so they get its first messages (DDS matches a new writer asynchronously,
 and a volatile writer's messages before that are lost to them).  A subscriber gives discovery
 up to ``connect_timeout`` to match a publisher of its topic and tells apart what it saw instead:
-no other participant on the domain at all (:class:`BusUnavailable`: the ROS 2 counterpart of "no
-master", with the domain and what to check), that topic published with another type
+no other participant on the domain at all (:class:`NoPeer`, a ``BusUnavailable``: the ROS 2
+counterpart of "no master", with the domain and what to check), that topic published with another type
 (``ValueError``, as ROS 1's check), or peers without that topic yet (a warning; the subscription
 stays, as in ROS 1, for a publisher that starts later).  Received messages are taken on the bus's
 own thread.
@@ -94,7 +94,7 @@ def dds_topic_name(topic: str, node_name: str) -> str:
         The name is not a valid ROS 2 topic name.
     """
     name = topic.strip()
-    if name.startswith("~"):
+    if name == "~" or name.startswith("~/"):
         name = f"/{node_name}{name[1:]}"
     elif not name.startswith("/"):
         name = "/" + name
@@ -326,7 +326,10 @@ class Ros2Bus(Bus):
             for sample in samples:
                 if getattr(sample, "sample_info", None) is not None and not sample.sample_info.valid_data:
                     continue
-                callback(from_idl(kind, sample))
+                try:
+                    callback(from_idl(kind, sample))
+                except Exception:  # noqa: BLE001 - one bad callback must not stop the topics' thread
+                    log.exception("ROS 2 topic %s: the subscriber's callback failed", topic)
 
     def close(self) -> None:
         """Wait (at most ``FLUSH_SECONDS``) for subscribers to acknowledge every message, then leave the domain."""

@@ -140,7 +140,7 @@ def test_ros2_bad_domain_id(ros2_env: dict, monkeypatch: pytest.MonkeyPatch, val
         _bus("station")
 
 
-@pytest.mark.parametrize("name", ["/", "a//b", "/1audio", "audio/", "a b"])
+@pytest.mark.parametrize("name", ["/", "a//b", "/1audio", "audio/", "a b", "~audio"])
 def test_ros2_bad_topic_names(name: str) -> None:
     from test_ros2_support import require_ros2
 
