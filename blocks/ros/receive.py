@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+DRIFT_GAIN = 1 / 64   # share of an on-time message's stamp offset the timeline's origin takes up
+
 
 @dataclass
 class Counts:
@@ -83,7 +85,12 @@ class Reassembler:
             c.late += 1
             return []
         if abs(pos - self.next) <= tol:
-            pos = self.next                # on time: a jittery stamp does not move the audio
+            # on time: a jittery stamp does not move the audio; the timeline's origin follows the stamps a
+            # little (a publisher's clock that drifts against its sample rate would otherwise leave the
+            # tolerance after a while, and every message would look late)
+            if pos != self.next and not self.pending:
+                self.t0 += int(round(DRIFT_GAIN * (pos - self.next) * 1e9 / self.rate))
+            pos = self.next
         if self.pending and pos < max(self.pending):
             c.reordered += 1
         self.pending[pos] = samples

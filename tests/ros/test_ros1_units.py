@@ -92,3 +92,17 @@ def test_ros1_frame_messages_keep_tracked_slots_only() -> None:
     s = manyears["tracked_sources"][0]
     assert s["source_id"] == 4 and s["longitude"] == 90.0 and s["latitude"] == 0.0 and s["source_energy"] == 0.75
     assert odas["sources"] == [{"id": 4, "x": 0.0, "y": 1.0, "z": 0.0, "activity": 0.75}]
+
+
+@pytest.mark.parametrize("ppm", [-200, 200])
+def test_ros1_reassembler_follows_a_drifting_publisher_clock(ppm: int) -> None:
+    """Stamps from a clock 200 ppm off the sample rate (an hour of it: 0.72 s) stay on time, nothing dropped."""
+    rate, n = 48000.0, 512
+    asm = Reassembler(rate, 1, window=4800)
+    x = np.zeros((n, 1), np.float32)
+    period = n / rate * 1e9 * (1 + ppm * 1e-6)
+    out = 0
+    for k in range(20000):                          # 213 s: 43 ms of drift, 4 messages' worth
+        out += sum(len(i) if not isinstance(i, int) else i for i in asm.push(round(k * period), x))
+    c = asm.counts
+    assert (c.gaps, c.late, out) == (0, 0, 20000 * n)
