@@ -9,8 +9,6 @@ of graphs/manyears.yaml on the same file.  rosbags decodes what the reader recei
 from __future__ import annotations
 
 import json
-import os
-import random
 import subprocess
 import sys
 import time
@@ -19,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
-from test_ros2_support import LOCALHOST_CONFIG, Peer, from_rosbags, private_domain, require_ros2, typestore
+from test_ros2_support import Peer, from_rosbags, private_domain, private_env, require_ros2, typestore
 
 ROOT = Path(__file__).resolve().parents[2]
 STATION = ROOT / "graphs" / "manyears-ros-station.yaml"
@@ -65,8 +63,7 @@ def runs(short_wav: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     require_ros2()
     short_input = short_wav
     work = tmp_path_factory.mktemp("ros2_runs")
-    env = {**os.environ, "ROS_DOMAIN_ID": str(random.SystemRandom().randint(1, 232)),
-           "CYCLONEDDS_URI": LOCALHOST_CONFIG}
+    env, _ = private_env()
     peer = Peer(env, HEARD)
     station = _flowears("run", str(STATION), "-o", str(work / "station"), *STATION_SETS, env=env, cwd=work)
     try:

@@ -1,8 +1,8 @@
 """Helpers of the ROS 2 tests (no tests here), and the DDS reader they run in another process.
 
-Each test gets its own DDS domain (a random ``ROS_DOMAIN_ID``) and a Cyclone configuration that
-keeps discovery on the loopback interface with multicast off, so parallel runs on one machine, or
-machines on one network, do not see each other.  ``rosbags`` is the reference for the bytes: our
+Each test gets its own DDS domain (a random ``ROS_DOMAIN_ID`` and discovery tag) and a Cyclone
+configuration that keeps discovery on the loopback interface with multicast off, so parallel runs
+on one machine, or machines on one network, do not see each other.  ``rosbags`` is the reference for the bytes: our
 custom message definitions are registered in its ROS 2 typestores from their ``.msg`` text.
 
 Run as a script, it is that other process: ``python test_ros2_support.py TOPIC:KIND ...`` subscribes
@@ -28,12 +28,25 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 
-#: Discovery on 127.0.0.1 only, unicast to the local participant indices.
-LOCALHOST_CONFIG = (
-    '<CycloneDDS><Domain Id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>'
-    "<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>"
-    '<MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer address="127.0.0.1"/></Peers>'
-    "</Discovery></Domain></CycloneDDS>")
+
+
+def localhost_config(tag: str) -> str:
+    """Cyclone DDS configuration: discovery on 127.0.0.1 only, unicast to the local participant
+    indices, and only with participants of the same ``tag`` (another run on the same domain id is
+    not even seen)."""
+    return ('<CycloneDDS><Domain Id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/>'
+            "</Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery>"
+            f"<Tag>{tag}</Tag><ParticipantIndex>auto</ParticipantIndex>"
+            '<MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer address="127.0.0.1"/></Peers>'
+            "</Discovery></Domain></CycloneDDS>")
+
+
+def private_env() -> tuple[dict, int]:
+    """The environment of a private domain (a random ``ROS_DOMAIN_ID`` and discovery tag), and its id."""
+    rng = random.SystemRandom()
+    domain = rng.randint(1, 232)
+    return {**os.environ, "ROS_DOMAIN_ID": str(domain),
+            "CYCLONEDDS_URI": localhost_config(f"flowears-test-{rng.randrange(16**8):08x}")}, domain
 
 #: The ROS 2 definitions of the messages that are not in rosbags' stores (as their packages define them).
 CUSTOM_MSGS = {
@@ -65,10 +78,9 @@ def private_domain(monkeypatch: pytest.MonkeyPatch) -> dict:
     """A private DDS domain for a test (its ``ros2_env`` fixture): ``ROS_DOMAIN_ID`` and
     ``CYCLONEDDS_URI`` set; the environment a peer process needs, the domain and a topic prefix."""
     require_ros2()
-    domain = random.SystemRandom().randint(1, 232)
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("CYCLONEDDS_URI", LOCALHOST_CONFIG)
-    env = dict(os.environ)
+    env, domain = private_env()
+    monkeypatch.setenv("ROS_DOMAIN_ID", env["ROS_DOMAIN_ID"])
+    monkeypatch.setenv("CYCLONEDDS_URI", env["CYCLONEDDS_URI"])
     return {"env": env, "domain": domain, "prefix": f"/t{random.SystemRandom().randrange(16**6):06x}"}
 
 
