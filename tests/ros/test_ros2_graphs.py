@@ -93,7 +93,10 @@ def runs(short_wav: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 def test_ros2_station_gives_the_file_runs_tracks(runs: dict) -> None:
     work = runs["work"]
-    assert (work / "station" / "tracks.jsonl").read_text() == (work / "file" / "tracks.jsonl").read_text()
+    station, file = ((work / run / "tracks.jsonl").read_text().splitlines() for run in ("station", "file"))
+    first = next((i for i, (a, b) in enumerate(zip(station, file)) if a != b), None)
+    assert first is None, f"line {first} differs: {station[first]} != {file[first]}"
+    assert len(station) == len(file)
     # separated, not postfiltered: two file runs of graphs/manyears.yaml do not always give the same
     # postfiltered bits (seen December 2026, separated and tracks identical), whatever ROS does
     wavs = sorted((work / "file" / "separated").glob("*.wav"))
