@@ -9,7 +9,8 @@ package_dir = {"flowears": "flowears", "flowears.blocks": "blocks"}
 
 # -ffp-contract=off: no fused multiply-adds, so the kernel rounds as numpy does (the same bits; tests compare)
 native = Extension("flowears.blocks._native", ["blocks/_native.c", "blocks/loc/_refine.c", "blocks/sep/_average.c",
-                                              "blocks/sep/_gss.c", "blocks/sep/_postfilter.c"],
+                                              "blocks/sep/_gss.c", "blocks/sep/_postfilter.c",
+                                              "blocks/track/_kalman.c"],
                    optional=True, extra_compile_args=["-O3", "-ffp-contract=off", "-fno-fast-math"])
 
 setup(packages=packages, package_dir=package_dir, ext_modules=[native])

@@ -32,6 +32,9 @@ SIGNATURES = {
                            ctypes.c_float, ctypes.c_int],
     "flowears_gss_fused_available": [],
     "flowears_pf_recursion": [_P, _I, _I, _P, _P, _P, _P, _P, _P],
+    "flowears_kalman_imm_predict": [_I, _P, _P, _P, _P, _P, _P, _P, _P],
+    "flowears_kalman_log_likelihood": [_I, _I, _P, _P, ctypes.c_double, ctypes.c_double, _P, _P],
+    "flowears_kalman_imm_update": [_I, _I, _P, _P, _P, _P, _P, ctypes.c_double, _P, _P, _P],
 }
 
 

@@ -36,6 +36,7 @@ import math
 
 import numpy as np
 
+from flowears.blocks import native
 from flowears.groups import Uses
 from flowears.params import Param
 
@@ -154,8 +155,27 @@ class KalmanBank:
     def n(self) -> int:
         return self.x.shape[0]
 
+    def _lib(self):
+        """The C kernels (``_kalman.c``) for the two-model bank, or None (one model, or not built)."""
+        return native.library() if self.imm else None
+
+    def _c_state(self) -> None:
+        """The models' arrays as C-order float64 blocks (a removal's gather may leave them strided)."""
+        self.xm, self.Pm, self.mu = (np.ascontiguousarray(a, dtype=np.float64) for a in (self.xm, self.Pm, self.mu))
+
     def predict(self) -> None:
         if self.imm:
+            lib = self._lib()
+            if lib is not None:
+                if self.n:
+                    self._c_state()
+                    x, P = np.empty((self.n, 6)), np.empty((self.n, 6, 6))
+                    native.check(lib.flowears_kalman_imm_predict(self.n, self.xm.ctypes.data, self.Pm.ctypes.data,
+                                                                 self.mu.ctypes.data, self.F2.ctypes.data,
+                                                                 self.Q2.ctypes.data, self.Pi.ctypes.data,
+                                                                 x.ctypes.data, P.ctypes.data))
+                    self.x, self.P = x, P
+                return
             self._imm_predict()
             return
         self.x = self.x @ self.Fm.T
@@ -225,6 +245,17 @@ class KalmanBank:
 
     def log_likelihood(self, obs: np.ndarray) -> np.ndarray:
         """``(n, Q)`` log of ``observation_mass`` x the predicted Gaussian density per steradian."""
+        lib = self._lib()
+        if lib is not None:
+            x, P = np.ascontiguousarray(self.x, np.float64), np.ascontiguousarray(self.P, np.float64)
+            o = np.ascontiguousarray(obs, np.float64)
+            out = np.empty((self.n, o.shape[0]))
+            native.check(lib.flowears_kalman_log_likelihood(self.n, o.shape[0], x.ctypes.data, P.ctypes.data,
+                                                            self.r2, self.log_mass, o.ctypes.data, out.ctypes.data))
+            return out
+        return self._log_likelihood_numpy(obs)
+
+    def _log_likelihood_numpy(self, obs: np.ndarray) -> np.ndarray:
         u = self.x[:, :3]
         basis = _tangent_basis(u)                                  # (n, 2, 3)
         cos = u @ obs.T                                            # (n, Q)
@@ -254,7 +285,20 @@ class KalmanBank:
         if not obs.shape[0] or not np.maximum.reduce(p_seen) > 0.0:
             return
         if self.imm:
-            self._imm_update(obs, p_pair, p_seen)
+            lib = self._lib()
+            if lib is None:
+                self._imm_update(obs, p_pair, p_seen)
+                return
+            self._c_state()
+            # new arrays for the combined estimate (positions() handed out before stay as they were)
+            x, P = np.array(self.x, np.float64, order="C"), np.array(self.P, np.float64, order="C")
+            o = np.ascontiguousarray(obs, np.float64)
+            pair = np.ascontiguousarray(p_pair, np.float64)
+            seen = np.ascontiguousarray(p_seen, np.float64)
+            native.check(lib.flowears_kalman_imm_update(self.n, o.shape[0], x.ctypes.data, P.ctypes.data,
+                                                        self.xm.ctypes.data, self.Pm.ctypes.data, self.mu.ctypes.data,
+                                                        self.r2, o.ctypes.data, pair.ctypes.data, seen.ctypes.data))
+            self.x, self.P = x, P
             return
         self.x, self.P = self._pda(self.x, self.P, obs, p_pair, p_seen)
         self._project()
