@@ -161,6 +161,9 @@ def _as_dict(msg, kind: str) -> dict:
     if kind == "odas":
         return {"header": _header(msg.header), "sources": [
             {"id": s.id, "x": s.x, "y": s.y, "z": s.z, "activity": s.activity} for s in msg.sources]}
+    if kind == "audio":
+        return {"header": _header(msg.header), "format": msg.format, "channel_count": msg.channel_count,
+                "sampling_frequency": msg.sampling_frequency, "data": np.frombuffer(msg.data, "<f4").tolist()}
     if kind == "source_audio":
         return {"header": _header(msg.header), "source_id": msg.source_id, "format": msg.format,
                 "channel_count": msg.channel_count, "sampling_frequency": msg.sampling_frequency,
@@ -175,7 +178,8 @@ def _as_dict(msg, kind: str) -> dict:
     raise ValueError(kind)
 
 
-TYPES = {"manyears": "manyears_ros/ManyEarsTrackedAudioSource", "odas": "odas_ros/OdasSstArrayStamped",
+TYPES = {"audio": "audio_utils/AudioFrame",
+         "manyears": "manyears_ros/ManyEarsTrackedAudioSource", "odas": "odas_ros/OdasSstArrayStamped",
          "source_audio": "flowears_msgs/SourceAudioFrame", "pose": "geometry_msgs/PoseStamped",
          "tf": "tf2_msgs/TFMessage"}
 
@@ -217,7 +221,7 @@ def listen(out_path: str, specs: list[str]) -> None:
 
 def publish(topic: str, plan_path: str) -> None:
     """Publish the plan's messages: ``{"channels", "rate", "format", "length", "t0_ns", "order": [k...],
-    "jitter_ns": {k: ns}}``; message ``k`` holds timeline samples ``k*length ..`` of :func:`ramp`."""
+    "jitter_ns": {k: ns}, "interval": s}``; message ``k`` holds timeline samples ``k*length ..`` of :func:`ramp`."""
     _ros()
     import rospy
 
@@ -240,6 +244,7 @@ def publish(topic: str, plan_path: str) -> None:
         msg.sampling_frequency = plan.get("msg_rate", rate)      # a lying rate, for the bad-input tests
         msg.frame_sample_count, msg.data = length, data
         pub.publish(msg)
+        time.sleep(plan.get("interval", 0.0))
     print("published", flush=True)
     time.sleep(0.3)
     rospy.signal_shutdown("done")

@@ -147,3 +147,30 @@ def test_ros1_rosnode_kill_stops_the_run_as_sigterm(roscore: dict, tmp_path: Pat
     _, err = run.communicate(timeout=30)
     assert run.returncode == 143, err
     assert json.loads((tmp_path / "out" / "run.json").read_text())["status"] == "interrupted"
+
+
+def test_ros1_ctrl_c_mid_stream_loses_nothing_published(roscore: dict, tmp_path: Path) -> None:
+    """Interrupted while audio flows: the WAV is valid and every hop it holds went out on the echo topic."""
+    (tmp_path / "echo.yaml").write_text(GRAPH.replace("connect:", "  echo: {type: ros.AudioSink, node: rx, topic: "
+                                                      "echo, stamps: stream}\nconnect:\n  - src -> echo"))
+    listener = helper("listen", str(tmp_path / "heard.jsonl"), "/echo:audio", env=roscore, cwd=tmp_path)
+    wait_line(listener, "md5")
+    run = flowears("run", str(tmp_path / "echo.yaml"), "-o", str(tmp_path / "out"), env=roscore, cwd=tmp_path)
+    wait_line(listener, "connected")
+    (tmp_path / "plan.json").write_text(json.dumps({"channels": CHANNELS, "rate": RATE, "length": LENGTH,
+                                                    "t0_ns": 10**18, "order": list(range(300)), "interval": 0.01}))
+    pub = helper("publish", "/audio", str(tmp_path / "plan.json"), env=roscore, cwd=tmp_path)
+    time.sleep(1.5)
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=30)
+    pub.communicate(timeout=30)
+    listener.stdin.close()
+    listener.wait(30)
+    assert run.returncode == 130, err
+    got, _ = sf.read(str(tmp_path / "out" / "rx.wav"), dtype="float32")
+    heard = [json.loads(line)["msg"] for line in (tmp_path / "heard.jsonl").read_text().splitlines()]
+    assert 0 < len(got) < 300 * LENGTH and len(heard) * LENGTH == len(got)
+    echoed = np.concatenate([np.asarray(m["data"], np.float32).reshape(-1, CHANNELS) for m in heard])
+    np.testing.assert_array_equal(echoed, got)
+    np.testing.assert_array_equal(got, ramp(0, len(got), CHANNELS))
+    assert [m["header"]["stamp_ns"] for m in heard] == [round(k * LENGTH * 1e9 / RATE) for k in range(len(heard))]
