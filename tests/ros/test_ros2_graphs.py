@@ -199,3 +199,45 @@ def test_ros2_station_without_any_dds_peer_says_what_to_check(ros2_env: dict, tm
     assert "block 'src' (ros.AudioSource) could not start: cannot subscribe to audio" in err
     assert f"no other DDS participant answered on DDS domain {ros2_env['domain']} (ROS_DOMAIN_ID) within 1 s" in err
     assert "internal error" not in err
+
+
+RX_GRAPH = """flowears: 1
+blocks:
+  src: {type: ros.AudioSource, generation: ros2, node: rx, channels: 2, sample_rate: 16000, hop: 160,
+        stall_timeout: 1.0, wait: 30}
+  out: {type: io.WavSink, path: rx.wav}
+connect:
+  - src -> out
+"""
+
+
+def test_ros2_lost_and_reordered_audio_is_counted_and_the_timeline_kept(ros2_env: dict, tmp_path: Path) -> None:
+    """Over ROS 2 as over ROS 1 (the checks are the block's): message 5 never sent, 8 sent before 7."""
+    from flowears.blocks.ros.bus import open_bus
+
+    (tmp_path / "rx.yaml").write_text(RX_GRAPH)
+    rng = np.random.default_rng(3)
+    hops = [rng.uniform(-0.5, 0.5, (160, 2)).astype("<f4") for _ in range(20)]
+    order = [i for i in range(20) if i != 5]
+    order[6], order[7] = order[7], order[6]                        # ... 6, 8, 7, 9 ...
+    bus = open_bus("ros2", "robot", 10.0)
+    try:
+        publish = bus.publisher("audio", "audio")
+        run = _flowears("run", str(tmp_path / "rx.yaml"), "-o", str(tmp_path / "out"), env=ros2_env["env"],
+                        cwd=tmp_path)
+        end = time.monotonic() + 60
+        while publish.connections() == 0 and time.monotonic() < end:
+            time.sleep(0.02)
+        t0 = 1_700_000_000_000_000_000
+        for i in order:
+            publish({"header": {"stamp_ns": t0 + i * 10_000_000, "frame_id": "mic_array"}, "format": "float",
+                     "channel_count": 2, "sampling_frequency": 16000, "frame_sample_count": 160,
+                     "data": hops[i].tobytes()})
+        _finish(run, "the receiving graph")
+    finally:
+        bus.close()
+    want = np.concatenate([np.zeros_like(h) if i == 5 else h for i, h in enumerate(hops)])
+    got, rate = sf.read(str(tmp_path / "out" / "rx.wav"), dtype="float32")
+    assert rate == 16000 and np.array_equal(got, want)             # silence where 5 was, nothing shifted
+    src = json.loads((tmp_path / "out" / "run.json").read_text())["live"]["sources"]["src"]
+    assert (src["messages"], src["gaps"], src["dropped_messages"], src["reordered_messages"]) == (19, 1, 1, 1)
