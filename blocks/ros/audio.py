@@ -98,9 +98,7 @@ class AudioSource(Source):
         self._said_waiting = self._t_start
         self._guard = FiniteGuard(self.nonfinite, rate)
         self._limit = int(round(self.duration * rate)) if self.duration is not None else None
-        self._seen: tuple | None = None    # format, channels, rate of the first message
         self._bus = open_node(self)
-        self._resolved = self.topic
         try:
             self._bus.subscribe(self.topic, "audio", self._receive, depth=1000)
         except ValueError as exc:
