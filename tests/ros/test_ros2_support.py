@@ -6,9 +6,10 @@ on one machine, or machines on one network, do not see each other.  ``rosbags`` 
 custom message definitions are registered in its ROS 2 typestores from their ``.msg`` text.
 
 Run as a script, it is that other process: ``python test_ros2_support.py TOPIC:KIND ...`` subscribes
-with plain Cyclone DDS (no flowears code), prints ``matched TOPIC`` once a publisher matched, one
-JSON line per message with the raw CDR bytes as they came off the wire, and exits when its stdin
-closes; ``+TOPIC:KIND`` creates a writer of that topic instead (which publishes nothing).
+with plain Cyclone DDS readers (flowears' IDL classes only give the topics their type names: nothing
+of flowears decodes there), prints ``matched TOPIC`` once a publisher matched, one JSON line per
+message with the raw CDR bytes as they came off the wire, and exits when its stdin closes;
+``+TOPIC:KIND`` creates a writer of that topic instead (which publishes nothing).
 """
 
 from __future__ import annotations
