@@ -2,8 +2,9 @@
 
 Each test gets its own DDS domain (a random ``ROS_DOMAIN_ID`` and discovery tag) and a Cyclone
 configuration that keeps discovery on the loopback interface with multicast off, so parallel runs
-on one machine, or machines on one network, do not see each other.  ``rosbags`` is the reference for the bytes: our
-custom message definitions are registered in its ROS 2 typestores from their ``.msg`` text.
+on one machine, or machines on one network, do not see each other.  ``rosbags`` is the reference
+for the bytes: our custom message definitions are registered in its ROS 2 typestores from their
+``.msg`` text.
 
 Run as a script, it is that other process: ``python test_ros2_support.py TOPIC:KIND ...`` subscribes
 with plain Cyclone DDS readers (flowears' IDL classes only give the topics their type names: nothing
