@@ -9,6 +9,7 @@ same file, and the station again on ``rosbag play`` of the recording.  The tests
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 from pathlib import Path
@@ -43,34 +44,50 @@ def _jsonl(path: Path) -> list[dict]:
 def runs(roscore: dict, short_input: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     work = tmp_path_factory.mktemp("ros1_runs")
     env = roscore
-    listener = helper("listen", str(work / "heard.jsonl"), "/manyears/tracked_sources:manyears", "/odas/sst:odas",
-                      "/sources/postfiltered:source_audio", "/tf_static:tf", "/sources/source_1/pose:pose?",
-                      env=env, cwd=work)
-    md5_line = wait_line(listener, "md5")[-1]
-    bag = work / "audio.bag"
-    record = subprocess.Popen(["rosbag", "record", "-q", "-O", str(bag), "/audio"], env=env, cwd=work,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    station = flowears("run", str(STATION), "-o", str(work / "station"), *STATION_SETS, env=env, cwd=work)
-    wait_line(listener, "connected", timeout=60)     # the station's publishers reach the listener
-    # --pace: the file at the speed of a sound card; unpaced (60 times faster here) rosbag record's queue of
-    # 100 messages overflows and it drops messages
-    robot = flowears("run", str(ROBOT), "-a", f"input={short_input}", "-a", "subscribers=2", "--pace", "-o",
-                     str(work / "robot"), env=env, cwd=work)
-    _finish(robot, "the robot graph")
-    station_err = _finish(station, "the station graph")
-    record.send_signal(signal.SIGINT)                # rosbag closes the bag on SIGINT
-    record.wait(30)
-    listener.stdin.close()
-    listener.wait(30)
-    # the reference: graphs/manyears.yaml on the same file
-    _finish(flowears("run", str(ROOT / "graphs" / "manyears.yaml"), "-a", f"input={short_input}", "-o",
-                     str(work / "file"), env=env, cwd=work), "the file run")
-    # the bag, replayed into the station
-    station2 = flowears("run", str(STATION), "-o", str(work / "replay"), *STATION_SETS, env=env, cwd=work)
-    play = subprocess.run(["rosbag", "play", "-q", "--wait-for-subscribers", str(bag)], env=env, cwd=work,
-                          capture_output=True, text=True, timeout=90)
-    assert play.returncode == 0, play.stderr
-    _finish(station2, "the station on the replayed bag")
+    procs: list[subprocess.Popen] = []
+    try:
+        listener = helper("listen", str(work / "heard.jsonl"), "/manyears/tracked_sources:manyears",
+                          "/odas/sst:odas", "/sources/postfiltered:source_audio", "/tf_static:tf",
+                          "/sources/source_1/pose:pose?", env=env, cwd=work)
+        procs.append(listener)
+        md5_line = wait_line(listener, "md5")[-1]
+        bag = work / "audio.bag"
+        record = subprocess.Popen(["rosbag", "record", "-q", "-O", str(bag), "/audio"], env=env, cwd=work,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                  start_new_session=True)
+        procs.append(record)
+        station = flowears("run", str(STATION), "-o", str(work / "station"), *STATION_SETS, env=env, cwd=work)
+        procs.append(station)
+        wait_line(listener, "connected", timeout=60)     # the station's publishers reach the listener
+        # --pace: the file at the speed of a sound card; unpaced (60 times faster here) rosbag record's queue
+        # of 100 messages overflows and it drops messages
+        robot = flowears("run", str(ROBOT), "-a", f"input={short_input}", "-a", "subscribers=2", "--pace", "-o",
+                         str(work / "robot"), env=env, cwd=work)
+        procs.append(robot)
+        _finish(robot, "the robot graph")
+        station_err = _finish(station, "the station graph")
+        os.killpg(record.pid, signal.SIGINT)             # rosbag closes the bag on SIGINT
+        record.wait(30)
+        listener.stdin.close()
+        listener.wait(30)
+        # the reference: graphs/manyears.yaml on the same file
+        _finish(flowears("run", str(ROOT / "graphs" / "manyears.yaml"), "-a", f"input={short_input}", "-o",
+                         str(work / "file"), env=env, cwd=work), "the file run")
+        # the bag, replayed into the station
+        station2 = flowears("run", str(STATION), "-o", str(work / "replay"), *STATION_SETS, env=env, cwd=work)
+        procs.append(station2)
+        play = subprocess.run(["rosbag", "play", "-q", "--wait-for-subscribers", str(bag)], env=env, cwd=work,
+                              capture_output=True, text=True, timeout=90)
+        assert play.returncode == 0, play.stderr
+        _finish(station2, "the station on the replayed bag")
+    finally:
+        for proc in procs:                               # what a failure left running
+            if proc.poll() is None:
+                if proc is procs[1]:
+                    os.killpg(proc.pid, signal.SIGKILL)  # rosbag record and the recorder it started
+                else:
+                    proc.kill()
+                proc.wait()
     return {"work": work, "md5": md5_line.split()[1:], "heard": _jsonl(work / "heard.jsonl"),
             "station_err": station_err}
 
