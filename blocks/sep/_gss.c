@@ -115,13 +115,132 @@ static int gss_plain(float *w, const float *v, const float *vc, const float *pow
 }
 
 #if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+#include <immintrin.h>
+#define GSS_AVX2 1
+
+/* four complex64 products at once in numpy's fused form: even lanes fma(ar, br, -(ai bi)), odd lanes
+ * fma(ar, bi, ai br) (fmaddsub of the duplicated real parts with b and of ai times b's swapped pair) */
+__attribute__((target("avx2,fma"))) static inline __m256 cmul4(__m256 a, __m256 b)
+{
+    __m256 ar = _mm256_moveldup_ps(a), ai = _mm256_movehdup_ps(a);
+    __m256 bs = _mm256_permute_ps(b, 0xB1);
+    return _mm256_fmaddsub_ps(ar, b, _mm256_mul_ps(ai, bs));
+}
+
+/* the two large loops (W [X; A] and the update) four bins at a time, the rest as GSS_BODY */
 __attribute__((target("avx2,fma")))
-#endif
+static int gss_fused(float *w, const float *v, const float *vc, const float *power, float *y, int64_t n, int64_t m,
+                     int64_t k, double c_scale, float geo, float shrink, float floor_)
+{
+    const int64_t mk = m * k, rows = n + 1, k4 = k / 4 * 4;
+    float *wv = (float *)malloc(sizeof(float) * 2 * (size_t)(n * rows * k));
+    float *p = (float *)malloc(sizeof(float) * (size_t)(n * k));
+    float *sc = (float *)malloc(sizeof(float) * (size_t)k);
+    float *coef = (float *)malloc(sizeof(float) * 2 * (size_t)(n * rows * k));
+    if (!wv || !p || !sc || !coef) {
+        free(wv); free(p); free(sc); free(coef);
+        return -1;
+    }
+    for (int64_t s = 0; s < n; s++)
+        for (int64_t r = 0; r < rows; r++) {
+            float *o = wv + 2 * ((s * rows + r) * k);
+            for (int64_t kk = 0; kk < 2 * k; kk++) o[kk] = 0.0f;
+            for (int64_t mm = 0; mm < m; mm++) {
+                const float *a = w + 2 * (s * mk + mm * k), *b = v + 2 * (r * mk + mm * k);
+                int64_t kk = 0;
+                for (; kk < k4; kk += 4) {
+                    __m256 acc = _mm256_loadu_ps(o + 2 * kk);
+                    acc = _mm256_add_ps(acc, cmul4(_mm256_loadu_ps(a + 2 * kk), _mm256_loadu_ps(b + 2 * kk)));
+                    _mm256_storeu_ps(o + 2 * kk, acc);
+                }
+                for (; kk < k; kk++) {
+                    float re, im;
+                    CMUL_FUSED(a[2 * kk], a[2 * kk + 1], b[2 * kk], b[2 * kk + 1], re, im);
+                    o[2 * kk] += re;
+                    o[2 * kk + 1] += im;
+                }
+            }
+        }
+    for (int64_t s = 0; s < n; s++) {
+        const float *o = wv + 2 * (s * rows * k);
+        for (int64_t kk = 0; kk < k; kk++) {
+            float yr = o[2 * kk], yi = o[2 * kk + 1], re, im;
+            y[2 * (s * k + kk)] = yr;
+            y[2 * (s * k + kk) + 1] = yi;
+            CMUL_FUSED(yr, yi, yr, -yi, re, im);
+            (void)im;
+            p[s * k + kk] = re;
+        }
+    }
+    for (int64_t kk = 0; kk < k; kk++) {
+        float total = 0.0f;
+        for (int64_t s = 0; s < n; s++) total += p[s * k + kk];
+        float a = power[kk], nrm;
+        nrm = (a != a || a >= total) ? a : total;
+        if (total != total) nrm = total;
+        nrm = (nrm != nrm || nrm >= floor_) ? nrm : floor_;
+        double d = (double)nrm;
+        d *= d;
+        sc[kk] = (float)(c_scale / d);
+        for (int64_t s = 0; s < n; s++) {
+            float rest = total - p[s * k + kk];
+            rest *= sc[kk];
+            const float *o = wv + 2 * (s * rows * k);
+            float *c = coef + 2 * (s * rows * k);
+            float re, im;
+            CMUL_FUSED(o[2 * kk], o[2 * kk + 1], rest, 0.0f, re, im);
+            c[2 * kk] = re;
+            c[2 * kk + 1] = im;
+        }
+    }
+    for (int64_t s = 0; s < n; s++)
+        for (int64_t r = 0; r < n; r++) {
+            const float *o = wv + 2 * ((s * rows + 1 + r) * k);
+            float *c = coef + 2 * ((s * rows + 1 + r) * k);
+            for (int64_t kk = 0; kk < k; kk++) {
+                float re = o[2 * kk], im = o[2 * kk + 1], cr, ci;
+                if (s == r) { re = re - 1.0f; im = im - 0.0f; }
+                CMUL_FUSED(re, im, geo, 0.0f, cr, ci);
+                c[2 * kk] = cr;
+                c[2 * kk + 1] = ci;
+            }
+        }
+    const __m256 shrink4 = _mm256_setr_ps(shrink, 0.0f, shrink, 0.0f, shrink, 0.0f, shrink, 0.0f);
+    for (int64_t s = 0; s < n; s++)
+        for (int64_t mm = 0; mm < m; mm++) {
+            float *a = w + 2 * (s * mk + mm * k);
+            int64_t kk = 0;
+            for (; kk < k4; kk += 4) {
+                __m256 acc = cmul4(_mm256_loadu_ps(a + 2 * kk), shrink4);
+                for (int64_t r = 0; r < rows; r++) {
+                    const float *c = coef + 2 * ((s * rows + r) * k), *b = vc + 2 * (r * mk + mm * k);
+                    acc = _mm256_sub_ps(acc, cmul4(_mm256_loadu_ps(c + 2 * kk), _mm256_loadu_ps(b + 2 * kk)));
+                }
+                _mm256_storeu_ps(a + 2 * kk, acc);
+            }
+            for (; kk < k; kk++) {
+                float accr, acci, tr, ti;
+                CMUL_FUSED(a[2 * kk], a[2 * kk + 1], shrink, 0.0f, accr, acci);
+                for (int64_t r = 0; r < rows; r++) {
+                    const float *c = coef + 2 * ((s * rows + r) * k), *b = vc + 2 * (r * mk + mm * k);
+                    CMUL_FUSED(c[2 * kk], c[2 * kk + 1], b[2 * kk], b[2 * kk + 1], tr, ti);
+                    accr -= tr;
+                    acci -= ti;
+                }
+                a[2 * kk] = accr;
+                a[2 * kk + 1] = acci;
+            }
+        }
+    free(wv); free(p); free(sc); free(coef);
+    return 0;
+}
+#else
 static int gss_fused(float *w, const float *v, const float *vc, const float *power, float *y, int64_t n, int64_t m,
                      int64_t k, double c_scale, float geo, float shrink, float floor_)
 {
     GSS_BODY(CMUL_FUSED)
 }
+#endif
 
 /* Whether the fused form runs in hardware here (else it would be a slow libm call per product). */
 int flowears_gss_fused_available(void)

@@ -133,7 +133,7 @@ def slot_runs(ids: np.ndarray) -> list[tuple[int, int]]:
         so the separation blocks keep the occupied slots' state gathered and step them together.
     """
     t_total = ids.shape[0]
-    if t_total == 0:
-        return []
+    if t_total <= 1:   # none, or one frame (live runs): no comparison to make
+        return [(0, 1)] if t_total else []
     cut = (np.flatnonzero(np.any(ids[1:] != ids[:-1], axis=1)) + 1).tolist()
     return list(zip([0, *cut], [*cut, t_total]))
