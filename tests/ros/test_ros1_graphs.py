@@ -45,6 +45,7 @@ def runs(roscore: dict, short_input: Path, tmp_path_factory: pytest.TempPathFact
     work = tmp_path_factory.mktemp("ros1_runs")
     env = roscore
     procs: list[subprocess.Popen] = []
+    record = None
     try:
         listener = helper("listen", str(work / "heard.jsonl"), "/manyears/tracked_sources:manyears",
                           "/odas/sst:odas", "/sources/postfiltered:source_audio", "/tf_static:tf",
@@ -83,7 +84,7 @@ def runs(roscore: dict, short_input: Path, tmp_path_factory: pytest.TempPathFact
     finally:
         for proc in procs:                               # what a failure left running
             if proc.poll() is None:
-                if proc is procs[1]:
+                if proc is record:
                     os.killpg(proc.pid, signal.SIGKILL)  # rosbag record and the recorder it started
                 else:
                     proc.kill()
