@@ -2,8 +2,9 @@
 
 One fixture does the runs, every one in its own process on a private DDS domain (3 s of the demo,
 to keep CI short): a plain Cyclone DDS reader (``test_ros2_support.py``) that keeps the raw CDR of
-the station's messages, the station, the robot playing the short file into ROS 2, and the file run
-of graphs/manyears.yaml on the same file.  rosbags decodes what the reader received.
+the station's messages and of the audio, the station, the robot playing the short file into ROS 2,
+the file run of graphs/manyears.yaml on the same file, then the station again on the audio, written
+to a rosbag2 by rosbags and played back raw.  rosbags decodes what the reader received.
 """
 
 from __future__ import annotations
@@ -17,14 +18,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
-from test_ros2_support import Peer, from_rosbags, private_domain, private_env, require_ros2, typestore
+from test_ros2_support import (
+    Peer,
+    from_rosbags,
+    play_bag,
+    private_domain,
+    private_env,
+    require_ros2,
+    typestore,
+    write_bag,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 STATION = ROOT / "graphs" / "manyears-ros-station.yaml"
 ROBOT = ROOT / "graphs" / "manyears-ros-robot.yaml"
 STATION_SETS = ("-a", "ros=ros2", "--set", "src.stall_timeout=1.5", "--set", "src.wait=60")
 HEARD = {"/manyears/tracked_sources": "manyears_tracked", "/odas/sst": "odas_sst",
-         "/sources/postfiltered": "source_audio", "/tf_static": "tf", "/sources/source_1/pose": "pose"}
+         "/sources/postfiltered": "source_audio", "/tf_static": "tf", "/sources/source_1/pose": "pose",
+         "/audio": "audio"}
 
 
 def _flowears(*args: str, env: dict, cwd: Path) -> subprocess.Popen:
@@ -68,12 +79,12 @@ def runs(short_wav: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     station = _flowears("run", str(STATION), "-o", str(work / "station"), *STATION_SETS, env=env, cwd=work)
     try:
         # the station's publishers (made in its blocks' start) reach the reader before any audio flows
-        always = [t for t in HEARD if "pose" not in t]
+        always = [t for t in HEARD if "pose" not in t and t != "/audio"]
         peer.wait(lambda p: set(always) <= p.matched or station.poll() is not None, 60,
                   "match of the station's publishers")
         if station.poll() is not None:
             _finish(station, "the station graph (before any audio)")
-        robot = _flowears("run", str(ROBOT), "-a", "ros=ros2", "-a", f"input={short_input}", "-a", "subscribers=1",
+        robot = _flowears("run", str(ROBOT), "-a", "ros=ros2", "-a", f"input={short_input}", "-a", "subscribers=2",
                           "-o", str(work / "robot"), env=env, cwd=work)
         _finish(robot, "the robot graph")
         _finish(station, "the station graph")
@@ -85,6 +96,13 @@ def runs(short_wav: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     from flowears.blocks.ros.ros2_types import KIND_TYPES, ros_type_name
 
     store = typestore("ros2_humble")
+    # the audio the reader received, as a rosbag2, played into the station again
+    write_bag(work / "audio_bag", [m for m in received if m["topic"] == "/audio"], store)
+    station = _flowears("run", str(STATION), "-o", str(work / "replay"), *STATION_SETS, env=env, cwd=work)
+    play = play_bag(env, work / "audio_bag")
+    _finish(play, "the bag's playback")
+    _finish(station, "the station on the bag")
+    received = [m for m in received if m["topic"] != "/audio"]
     heard = [{"topic": m["topic"], "kind": m["kind"],
               "msg": from_rosbags(store.deserialize_cdr(m["cdr"], ros_type_name(KIND_TYPES[m["kind"]])))}
              for m in received]
@@ -105,6 +123,13 @@ def test_ros2_station_gives_the_file_runs_tracks(runs: dict) -> None:
         assert (work / "station" / "separated" / wav.name).read_bytes() == wav.read_bytes()
     src = json.loads((work / "station" / "run.json").read_text())["live"]["sources"]["src"]
     assert src["messages"] == 282 and src["dropped_messages"] == 0 and src["overflows"] == 0
+
+
+def test_ros2_bag_of_the_audio_replayed_into_the_station_gives_the_same_tracks(runs: dict) -> None:
+    work = runs["work"]
+    assert (work / "replay" / "tracks.jsonl").read_text() == (work / "file" / "tracks.jsonl").read_text()
+    src = json.loads((work / "replay" / "run.json").read_text())["live"]["sources"]["src"]
+    assert src["messages"] == 282 and src["gaps"] == 0 and src["late_messages"] == 0
 
 
 def test_ros2_reader_in_another_process_gets_tracked_sources_equal_to_tracks_jsonl(runs: dict) -> None:

@@ -10,7 +10,8 @@ Run as a script, it is that other process: ``python test_ros2_support.py TOPIC:K
 with plain Cyclone DDS readers (flowears' IDL classes only give the topics their type names: nothing
 of flowears decodes there), prints ``matched TOPIC`` once a publisher matched, one JSON line per
 message with the raw CDR bytes as they came off the wire, and exits when its stdin closes;
-``+TOPIC:KIND`` creates a writer of that topic instead (which publishes nothing).
+``+TOPIC:KIND`` creates a writer of that topic instead (which publishes nothing).  ``--play BAG
+SECONDS`` plays a rosbag2 into the domain, every message's raw CDR as it is in the bag.
 """
 
 from __future__ import annotations
@@ -273,5 +274,66 @@ def _peer_main(specs: list[str]) -> None:
         time.sleep(0.005)
 
 
+def write_bag(path: Path, messages: list[dict], store) -> None:
+    """A rosbag2 (sqlite3) of raw CDR messages ``{"topic", "kind", "cdr"}``, as ``ros2 bag record`` keeps them."""
+    from rosbags.rosbag2 import Writer
+
+    from flowears.blocks.ros.ros2_types import KIND_TYPES, ros_type_name
+
+    with Writer(path, version=8) as bag:
+        connections = {}
+        for i, m in enumerate(messages):
+            if m["topic"] not in connections:
+                connections[m["topic"]] = bag.add_connection(m["topic"], ros_type_name(KIND_TYPES[m["kind"]]),
+                                                             typestore=store)
+            bag.write(connections[m["topic"]], 1_000_000 * (i + 1), m["cdr"])
+
+
+def play_bag(env: dict, path: Path, timeout: float = 60) -> subprocess.Popen:
+    """``python test_ros2_support.py --play BAG`` in another process: ``ros2 bag play``'s part."""
+    return subprocess.Popen([sys.executable, str(Path(__file__)), "--play", str(path), str(timeout)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _play_main(path: str, timeout: float) -> None:
+    # Every message of the bag written as its raw CDR, once each topic has a subscriber, as ros2 bag play
+    # does with --wait-for-subscribers (here unpaced); then wait until they are acknowledged.
+    from cyclonedds._clayer import ddspy_write
+    from cyclonedds.domain import DomainParticipant
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.qos import Policy, Qos
+    from cyclonedds.topic import Topic
+    from cyclonedds.util import duration
+    from rosbags.rosbag2 import Reader
+
+    from flowears.blocks.ros.ros2_types import KIND_TYPES, ros_type_name
+
+    by_name = {ros_type_name(cls): cls for cls in KIND_TYPES.values()}
+    participant = DomainParticipant(int(os.environ["ROS_DOMAIN_ID"]))
+    qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(1000),
+              Policy.DataRepresentation(use_cdrv0_representation=True))
+    with Reader(path) as bag:
+        writers = {c.id: DataWriter(participant, Topic(participant, "rt" + c.topic, by_name[c.msgtype]), qos=qos)
+                   for c in bag.connections}
+        deadline = time.monotonic() + timeout
+        while any(w.get_publication_matched_status().current_count == 0 for w in writers.values()):
+            if time.monotonic() > deadline:
+                sys.exit("no subscriber")
+            time.sleep(0.01)
+        count = 0
+        for connection, _, raw in bag.messages():
+            padded = bytes(raw) + b"\0" * (-len(raw) % 4)   # DDS samples are whole 4-byte words
+            ret = ddspy_write(writers[connection.id]._ref, padded)
+            if ret < 0:
+                sys.exit(f"write failed: {ret}")
+            count += 1
+        for w in writers.values():
+            w.wait_for_acks(duration(seconds=10))
+    print(json.dumps({"played": count}), flush=True)
+
+
 if __name__ == "__main__":
-    _peer_main(sys.argv[1:])
+    if sys.argv[1] == "--play":
+        _play_main(sys.argv[2], float(sys.argv[3]))
+    else:
+        _peer_main(sys.argv[1:])
