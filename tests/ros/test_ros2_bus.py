@@ -101,7 +101,7 @@ def test_ros2_peer_without_the_topic_leaves_the_subscription_waiting(ros2_env: d
     topic = f"{ros2_env['prefix']}/audio"
     peer = Peer(ros2_env["env"], {f"{ros2_env['prefix']}/other": "pose"})
     got = []
-    bus = _bus("station", timeout=0.5)
+    bus = _bus("station", timeout=5.0)   # the peer is found well before; PEER_GRACE (2 s) then ends the wait
     try:
         with caplog.at_level("WARNING", logger="flowears.blocks.ros.ros2"):
             bus.subscribe(topic, "audio", got.append)
