@@ -57,10 +57,23 @@ def library() -> ctypes.CDLL | None:
     return lib
 
 
+def _address_function():
+    try:
+        from flowears.blocks._native import address as fast
+    except ImportError:   # not built, or built before it had address(): numpy's own, slower
+        return lambda a: a.ctypes.data
+    return fast
+
+
+#: ``address(a)``: the data pointer of C-contiguous array ``a`` for a kernel's call (``a.ctypes.data``, in a
+#: twentieth of its time; not C-contiguous: an error).  ``a`` must stay alive while the kernel runs.
+address = _address_function()
+
+
 def check(status: int) -> None:
     """Raise if a kernel could not allocate its scratch."""
     if status != 0:
         raise MemoryError("a C kernel of the block library could not allocate its scratch")
 
 
-__all__ = ["library", "check", "SIGNATURES"]
+__all__ = ["library", "check", "address", "SIGNATURES"]

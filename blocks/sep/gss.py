@@ -35,6 +35,7 @@ import numpy as np
 
 from flowears.block import RunContext
 from flowears.blocks import native
+from flowears.blocks.native import address as _addr
 from flowears.blocks.sep.base import Separator
 from flowears.blocks.sep.steering import (
     Steering,
@@ -183,7 +184,7 @@ class GeometricSourceSeparation:
         if form is not None and _contiguous64(w, v, vc, y) and power.dtype == np.float32 and power.flags.c_contiguous:
             b = self._buffers(w.shape[0])
             native.check(native.library().flowears_gss_adapt(
-                w.ctypes.data, v.ctypes.data, vc.ctypes.data, power.ctypes.data, y.ctypes.data, w.shape[0], self.m,
+                _addr(w), _addr(v), _addr(vc), _addr(power), _addr(y), w.shape[0], self.m,
                 self.k, 4 / self.m * self.j1_weight * self.mu, b["geo"], b["shrink"], _NORM_FLOOR, form))
             return
         self._adapt_numpy(w, v, vc, power, y)
@@ -336,8 +337,8 @@ def compiled_form() -> int | None:
     b = gss._buffers(n)
     for form in ((1, 0) if lib.flowears_gss_fused_available() else (0,)):
         w_c, y_c = w.copy(), np.empty((n, k), np.complex64)
-        native.check(lib.flowears_gss_adapt(w_c.ctypes.data, v.ctypes.data, vc.ctypes.data, power.ctypes.data,
-                                            y_c.ctypes.data, n, m, k, 4 / m * gss.j1_weight * gss.mu, b["geo"],
+        native.check(lib.flowears_gss_adapt(_addr(w_c), _addr(v), _addr(vc), _addr(power),
+                                            _addr(y_c), n, m, k, 4 / m * gss.j1_weight * gss.mu, b["geo"],
                                             b["shrink"], _NORM_FLOOR, form))
         if w_c.tobytes() == w_ref.tobytes() and y_c.tobytes() == y_ref.tobytes():
             return form

@@ -28,6 +28,7 @@ import numpy as np
 
 from flowears.block import Block, RunContext, StreamMeta
 from flowears.blocks import native
+from flowears.blocks.native import address as _addr
 from flowears.blocks.sep.steering import check_stream, slot_runs
 from flowears.params import Param
 from flowears.ports import In, Out, Power, SourcePower, SourceSpectra, Tracks
@@ -123,8 +124,8 @@ def symmetric_average(x: np.ndarray, h: np.ndarray) -> np.ndarray:
         h32 = np.ascontiguousarray(h, dtype=np.float32)
         out = np.empty(x32.shape, np.float32)
         if x32.size:
-            native.check(lib.flowears_symmetric_average(x32.ctypes.data, x32.size // k, k, h32.ctypes.data, half,
-                                                        out.ctypes.data))
+            native.check(lib.flowears_symmetric_average(_addr(x32), x32.size // k, k, _addr(h32), half,
+                                                        _addr(out)))
         return out
     w = h.astype(np.float64)
     xd = np.pad(x.astype(np.float64), [(0, 0)] * (x.ndim - 1) + [(half, half)], mode="reflect")
@@ -319,10 +320,10 @@ class MultiSourcePostFilter:
             pw = power[i]
             if lib is not None:   # the same steps in C, up to v (_postfilter.c)
                 xi, v = xi_all[i], v_all[i]
-                native.check(lib.flowears_pf_recursion(st.ctypes.data, n, self.k, pw.ctypes.data,
-                                                       smoothed[i].ctypes.data,
-                                                       flags[i].ctypes.data if any_restart[i] else None,
-                                                       consts.ctypes.data, xi.ctypes.data, v.ctypes.data))
+                native.check(lib.flowears_pf_recursion(_addr(st), n, self.k, _addr(pw),
+                                                       _addr(smoothed[i]),
+                                                       _addr(flags[i]) if any_restart[i] else None,
+                                                       _addr(consts), _addr(xi), _addr(v)))
                 self._log_gain(xi, v, pw, xs, sh1, r, b["t1"], lg_all[i], a_zeta)
                 xs_all[i] = xs
                 continue

@@ -37,6 +37,7 @@ import math
 import numpy as np
 
 from flowears.blocks import native
+from flowears.blocks.native import address as _addr
 from flowears.groups import Uses
 from flowears.params import Param
 
@@ -170,10 +171,10 @@ class KalmanBank:
                 if self.n:
                     self._c_state()
                     x, P = np.empty((self.n, 6)), np.empty((self.n, 6, 6))
-                    native.check(lib.flowears_kalman_imm_predict(self.n, self.xm.ctypes.data, self.Pm.ctypes.data,
-                                                                 self.mu.ctypes.data, self.F2.ctypes.data,
-                                                                 self.Q2.ctypes.data, self.Pi.ctypes.data,
-                                                                 x.ctypes.data, P.ctypes.data))
+                    native.check(lib.flowears_kalman_imm_predict(self.n, _addr(self.xm), _addr(self.Pm),
+                                                                 _addr(self.mu), _addr(self.F2),
+                                                                 _addr(self.Q2), _addr(self.Pi),
+                                                                 _addr(x), _addr(P)))
                     self.x, self.P = x, P
                 return
             self._imm_predict()
@@ -250,8 +251,8 @@ class KalmanBank:
             x, P = np.ascontiguousarray(self.x, np.float64), np.ascontiguousarray(self.P, np.float64)
             o = np.ascontiguousarray(obs, np.float64)
             out = np.empty((self.n, o.shape[0]))
-            native.check(lib.flowears_kalman_log_likelihood(self.n, o.shape[0], x.ctypes.data, P.ctypes.data,
-                                                            self.r2, self.log_mass, o.ctypes.data, out.ctypes.data))
+            native.check(lib.flowears_kalman_log_likelihood(self.n, o.shape[0], _addr(x), _addr(P),
+                                                            self.r2, self.log_mass, _addr(o), _addr(out)))
             return out
         return self._log_likelihood_numpy(obs)
 
@@ -295,9 +296,9 @@ class KalmanBank:
             o = np.ascontiguousarray(obs, np.float64)
             pair = np.ascontiguousarray(p_pair, np.float64)
             seen = np.ascontiguousarray(p_seen, np.float64)
-            native.check(lib.flowears_kalman_imm_update(self.n, o.shape[0], x.ctypes.data, P.ctypes.data,
-                                                        self.xm.ctypes.data, self.Pm.ctypes.data, self.mu.ctypes.data,
-                                                        self.r2, o.ctypes.data, pair.ctypes.data, seen.ctypes.data))
+            native.check(lib.flowears_kalman_imm_update(self.n, o.shape[0], _addr(x), _addr(P),
+                                                        _addr(self.xm), _addr(self.Pm), _addr(self.mu),
+                                                        self.r2, _addr(o), _addr(pair), _addr(seen)))
             self.x, self.P = x, P
             return
         self.x, self.P = self._pda(self.x, self.P, obs, p_pair, p_seen)
