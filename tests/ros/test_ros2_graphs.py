@@ -102,11 +102,10 @@ def runs(short_wav: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     play = play_bag(env, work / "audio_bag")
     _finish(play, "the bag's playback")
     _finish(station, "the station on the bag")
-    received = [m for m in received if m["topic"] != "/audio"]
     heard = [{"topic": m["topic"], "kind": m["kind"],
               "msg": from_rosbags(store.deserialize_cdr(m["cdr"], ros_type_name(KIND_TYPES[m["kind"]])))}
              for m in received]
-    return {"work": work, "heard": heard}
+    return {"work": work, "heard": heard, "input": short_input}
 
 
 def test_ros2_station_gives_the_file_runs_tracks(runs: dict) -> None:
@@ -123,6 +122,17 @@ def test_ros2_station_gives_the_file_runs_tracks(runs: dict) -> None:
         assert (work / "station" / "separated" / wav.name).read_bytes() == wav.read_bytes()
     src = json.loads((work / "station" / "run.json").read_text())["live"]["sources"]["src"]
     assert src["messages"] == 282 and src["dropped_messages"] == 0 and src["overflows"] == 0
+
+
+def test_ros2_reader_gets_the_robots_audio_equal_to_the_file(runs: dict) -> None:
+    heard = [h["msg"] for h in runs["heard"] if h["kind"] == "audio"]
+    assert len(heard) == 282
+    assert {(m["format"], m["channel_count"], m["sampling_frequency"], m["frame_sample_count"]) for m in heard} \
+        == {("float", 8, 48000, 512)}
+    stamps = [m["header"]["stamp_ns"] for m in heard]
+    assert all(abs(b - a - 512 / 48000 * 1e9) <= 1 for a, b in zip(stamps, stamps[1:]))   # the audio's time
+    x, _ = sf.read(str(runs["input"]), dtype="float32")
+    assert np.array_equal(np.concatenate([np.frombuffer(m["data"], "<f4").reshape(512, 8) for m in heard]), x)
 
 
 def test_ros2_bag_of_the_audio_replayed_into_the_station_gives_the_same_tracks(runs: dict) -> None:
