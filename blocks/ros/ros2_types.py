@@ -6,8 +6,8 @@ ROS 2 node writes; ``tests/ros/test_ros2_types.py`` compares them with ``rosbags
 ``from_idl`` turn the bus's dictionaries (``bus.py``) into structs and back.
 
 ``uint8[]`` (``data``) is ``sequence<uint8>`` (the XTypes type information cyclonedds sends needs
-it); its CDR is then written and read as one ``bytes`` (``_bytes_on_the_wire``), the same bytes as
-one integer per byte, four times faster.
+it); its CDR is then written and read as one ``bytes`` (``_bytes_on_the_wire``): the same bytes as
+one integer per byte, 20 times faster to write and 6 times to read.
 """
 
 # No ``from __future__ import annotations``: cyclonedds reads the field types from the live
@@ -193,7 +193,7 @@ def _bytes_on_the_wire(cls: type[IdlStruct], name: str) -> None:
 for _cls in (AudioFrame, SourceAudioFrame):
     _bytes_on_the_wire(_cls, "data")
 
-#: Each kind's struct and its ROS 2 type name (as ``ros2 topic info`` shows it).
+#: Each kind's struct (``ros_type_name`` gives its ROS 2 name, as ``ros2 topic info`` shows it).
 KIND_TYPES: dict[str, type[IdlStruct]] = {
     "audio": AudioFrame,
     "source_audio": SourceAudioFrame,

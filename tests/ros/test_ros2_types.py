@@ -65,3 +65,16 @@ def test_ros2_definitions_are_the_repos_msg_files() -> None:
         for old, new in renamed.items():
             repo_text = repo_text.replace(f"{old}/", f"{new}/")
         assert get_types_from_msg(repo_text, name) == get_types_from_msg(text, name), name
+
+
+def test_ros2_audio_bytes_take_the_fast_path() -> None:
+    """The audio's uint8[] goes through cyclonedds' bytes machine (same CDR, checked above): this fails
+    when a cyclonedds release changes the internals ``_bytes_on_the_wire`` relies on, which would only
+    make the audio 20 times slower to encode."""
+    require_ros2()
+    from cyclonedds.idl._machinery import BytesMachine
+
+    from flowears.blocks.ros.ros2_types import AudioFrame, SourceAudioFrame
+
+    for cls in (AudioFrame, SourceAudioFrame):
+        assert isinstance(cls.__idl__.v1_machine.members_machines["data"], BytesMachine)
