@@ -5,6 +5,7 @@
  * numpy's minimum and maximum propagate NaN; the sum over the sources starts from +0 as numpy's.  Built with
  * -ffp-contract=off (blocks/_native.c).
  */
+#include <math.h>
 #include <stdint.h>
 
 /* numpy's np.minimum / np.maximum: a NaN operand gives NaN */
@@ -79,5 +80,71 @@ int flowears_pf_recursion(float *st, int64_t n, int64_t k, const float *pw, cons
         }
     }
 #undef ST
+    return 0;
+}
+
+/* smooth() for 3 taps (postfilter.py): out = h1 x, then + h0 x[i-1], + h2 x[i+1], and the mirrored ends
+ * (out[0] + h0 x[1], out[k-1] + h2 x[k-2]), each a float32 operation in numpy's order.  x, out: (rows, k), k >= 2. */
+int flowears_pf_smooth3(const float *x, int64_t rows, int64_t k, const float *h, float *out)
+{
+    const float h0 = h[0], h1 = h[1], h2 = h[2];
+    for (int64_t r = 0; r < rows; r++) {
+        const float *a = x + r * k;
+        float *o = out + r * k;
+        for (int64_t i = 0; i < k; i++) o[i] = a[i] * h1;
+        for (int64_t i = 1; i < k; i++) o[i] += h0 * a[i - 1];
+        for (int64_t i = 0; i + 1 < k; i++) o[i] += h2 * a[i + 1];
+        o[0] += h0 * a[1];
+        o[k - 1] += h2 * a[k - 2];
+    }
+    return 0;
+}
+
+/* The argument of the OM-LSA gain's exponential (MultiSourcePostFilter._gain): speech presence from the local,
+ * global and frame averages of xi, p = 1 / (1 + odds (1 + xi) exp(-v)) and log_gmin + p (log_gh1 - log_gmin).
+ * zl, zg, xi, e (= exp(-v), numpy's), lg: (rows, k); zf: (rows,); c: t_l, t_g, t_f, tiny, odds_max, log_gmin. */
+int flowears_pf_gain_arg(const float *zl, const float *zg, const float *zf, const float *xi, const float *e,
+                         const float *lg, int64_t rows, int64_t k, const float *c, float *out)
+{
+    const float t_l = c[0], t_g = c[1], t_f = c[2], tiny = c[3], odds_max = c[4], log_gmin = c[5];
+    for (int64_t r = 0; r < rows; r++) {
+        const float f = 1.0f + t_f / np_max(zf[r] * zf[r], tiny);
+        for (int64_t i = r * k; i < (r + 1) * k; i++) {
+            float ip = (1.0f + t_l / np_max(zl[i] * zl[i], tiny)) * (1.0f + t_g / np_max(zg[i] * zg[i], tiny));
+            ip *= f;
+            const float odds = np_min(ip - 1.0f, odds_max);
+            const float p = 1.0f / (1.0f + odds * (1.0f + xi[i]) * e[i]);
+            out[i] = log_gmin + p * (lg[i] - log_gmin);
+        }
+    }
+    return 0;
+}
+
+/* The log LSA gain of the frame (MultiSourcePostFilter._log_gain before its exponential): E1(v)/2 from the
+ * table (HalfExp1: ln v on its grid, linear between its points) plus ln r, at most 0; and twice it.
+ * lr = ln r, lv = ln max(v, v_min) (numpy's logarithms): (rows, k); tab: f then df, (2, points);
+ * c: u0, inv_du, last.  log_gh1, twice: (rows, k) out. */
+int flowears_pf_log_gain(const float *lr, const float *lv, int64_t rows, int64_t k, const float *tab, int64_t points,
+                         const float *c, float *log_gh1, float *twice)
+{
+    const float u0 = c[0], inv_du = c[1], last = c[2];
+    const float *f = tab, *df = tab + points;
+    for (int64_t i = 0; i < rows * k; i++) {
+        float pos = lv[i] - u0;
+        pos *= inv_du;
+        pos = np_min(pos, last);
+        float h;
+        if (pos != pos) {
+            h = pos;
+        } else {
+            int64_t j = (int64_t)pos;
+            if (j < 0) j += points;   /* numpy's negative index (below the grid's first point by a rounding) */
+            pos -= truncf(pos);
+            h = f[j] + pos * df[j];
+        }
+        const float g = np_min(lr[i] + h, 0.0f);
+        log_gh1[i] = g;
+        twice[i] = g * 2.0f;
+    }
     return 0;
 }

@@ -79,6 +79,9 @@ class HalfExp1:
             self.f, self.df = half_exp1_table(u)
         self.u0, self.inv_du, self.last = np.float32(u[0]), np.float32(1 / (u[1] - u[0])), points - 1
         self.v_min = np.float32(v_min)
+        # for the C kernel (_postfilter.c): f and df as one (2, points) block, and u0, 1/du, last
+        self.table = np.ascontiguousarray(np.stack([self.f, self.df]), dtype=np.float32)
+        self.consts = np.array([self.u0, self.inv_du, self.last], np.float32)
 
     def __call__(self, v: np.ndarray) -> np.ndarray:
         pos = np.log(np.maximum(v, self.v_min, dtype=np.float32))
@@ -90,11 +93,24 @@ class HalfExp1:
         return self.f[i] + pos * self.df[i]
 
 
+def _c_blocks(*arrays: np.ndarray) -> bool:
+    """Whether every array is float32 in one C-order block, as the post-filter's kernels read them."""
+    return all(a.dtype == np.float32 and a.flags.c_contiguous for a in arrays)
+
+
 def smooth(x: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Weighted average along the last axis with mirrored ends (the spectrum's own symmetry)."""
     if h.size == 1:
         return x * h[0]
     if h.size == 3:  # the common case, without scipy's call overhead
+        lib = native.library()
+        if (lib is not None and x.dtype == np.float32 and h.dtype == np.float32 and x.flags.c_contiguous
+                and h.flags.c_contiguous and x.ndim and x.shape[-1] >= 2):
+            out = np.empty(x.shape, np.float32)       # the same float32 steps in C (_postfilter.c)
+            if x.size:
+                native.check(lib.flowears_pf_smooth3(_addr(x), x.size // x.shape[-1], x.shape[-1], _addr(h),
+                                                     _addr(out)))
+            return out
         out = x * h[1]
         out[..., 1:] += h[0] * x[..., :-1]
         out[..., :-1] += h[2] * x[..., 1:]
@@ -272,6 +288,14 @@ class MultiSourcePostFilter:
         """
         t_l, t_g, t_f = self.theta2
         zl, zg, zf = smooth(xs, self.h_local), smooth(xs, self.h_global), xs.mean(axis=-1)
+        lib = native.library()
+        if lib is not None and _c_blocks(zl, zg, zf, xi, v, log_gh1):   # the steps between the exponentials in C
+            e = np.exp(-v)
+            arg = np.empty(xs.shape, np.float32)
+            consts = np.array([t_l, t_g, t_f, _TINY, self.odds_max, self.log_gmin], np.float32)
+            native.check(lib.flowears_pf_gain_arg(_addr(zl), _addr(zg), _addr(zf), _addr(xi), _addr(e),
+                                                  _addr(log_gh1), zf.size, xs.shape[-1], _addr(consts), _addr(arg)))
+            return np.exp(arg)
         inv_presence = (1 + t_l / np.maximum(zl * zl, _TINY)) * (1 + t_g / np.maximum(zg * zg, _TINY))
         inv_presence *= (1 + t_f / np.maximum(zf * zf, _TINY))[..., None]
         odds = np.minimum(inv_presence - 1, self.odds_max)            # q / (1 - q), q <= q_max
@@ -281,6 +305,16 @@ class MultiSourcePostFilter:
     def _log_gain(self, xi: np.ndarray, v: np.ndarray, pw: np.ndarray, xs: np.ndarray, sh1: np.ndarray,
                   r: np.ndarray, t1: np.ndarray, log_gh1: np.ndarray, a_zeta: np.float32) -> np.ndarray:
         """The frame's log LSA gain (into ``log_gh1``), clean-speech power ``sh1`` and smoothed ``xs``, in place."""
+        lib = native.library()
+        if lib is not None and _c_blocks(xi, v, pw, xs, sh1, r, t1, log_gh1):   # the table and the floor in C
+            half = self.half_e1
+            lr = np.log(r)
+            lv = np.log(np.maximum(v, half.v_min, dtype=np.float32))
+            native.check(lib.flowears_pf_log_gain(_addr(lr), _addr(lv), 1, r.size, _addr(half.table),
+                                                  half.table.shape[1], _addr(half.consts), _addr(log_gh1), _addr(t1)))
+            np.multiply(np.exp(t1, out=t1), pw, out=sh1)
+            xs += np.multiply(np.subtract(xi, xs, out=t1), a_zeta, out=t1)
+            return log_gh1
         np.log(r, out=t1)
         t1 += self.half_e1(v)
         np.minimum(t1, 0, out=log_gh1)                                 # LSA gain under speech presence

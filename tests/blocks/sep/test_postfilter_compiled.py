@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flowears.blocks import native
-from flowears.blocks.sep.postfilter import MultiSourcePostFilter
+from flowears.blocks.sep.postfilter import MultiSourcePostFilter, hann_weights, smooth
 
 T, S, K = 50, 4, 513
 
@@ -42,3 +42,14 @@ def test_compiled_recursion_same_bits(batch: int, options: dict, monkeypatch: py
     z_np, g_np = _run(1, **options)
     assert z_c.tobytes() == z_np.tobytes() and g_c.tobytes() == g_np.tobytes()
     assert np.abs(z_np).max() > 0
+
+
+@pytest.mark.parametrize("shape", [(1, 513), (3, 2, 513), (4, 2), (2, 3)])
+def test_three_tap_average_same_bits(shape: tuple[int, ...], monkeypatch: pytest.MonkeyPatch) -> None:
+    if native.library() is None:
+        pytest.skip("the C kernels are not built (pip install -e .)")
+    x = np.random.default_rng(1).random(shape).astype(np.float32)
+    h = hann_weights(3)
+    compiled = smooth(x, h)
+    monkeypatch.setattr(native, "library", lambda: None)
+    assert compiled.tobytes() == smooth(x, h).tobytes()
