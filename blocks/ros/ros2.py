@@ -8,7 +8,8 @@ of ROS 2's DDS middlewares, so ``ros2 topic echo``, rviz and rosbag2 see its top
 - a message type ``pkg/msg/Name`` is the DDS type ``pkg::msg::dds_::Name_`` (``ros2_types.py``),
   encoded as XCDR1 little endian;
 - QoS: reliable, keep last ``depth``, volatile; transient local for a latched publisher (as
-  ``/tf_static``), and a subscriber of ``/tf_static`` asks for it too.
+  ``/tf_static``), and a subscriber of ``/tf_static`` asks for it too; the type's hash in the user
+  data, as ROS 2 Iron and later put it.
 
 Discovery needs no master, so publishing never waits for anyone missing; but a new publisher
 waits (``MATCH_KNOWN``, 1 s at most) for the subscribers of its topic the participant already
@@ -49,7 +50,7 @@ from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from .bus import Bus, BusUnavailable, Kind, Message, Publish
-from .ros2_types import KIND_TYPES, from_idl, ros_type_name, to_idl
+from .ros2_types import KIND_TYPES, TYPE_HASHES, from_idl, ros_type_name, to_idl
 
 log = logging.getLogger(__name__)
 
@@ -105,12 +106,14 @@ def dds_topic_name(topic: str, node_name: str) -> str:
     return "rt" + name
 
 
-def _qos(depth: int, transient_local: bool) -> Qos:
-    # What rmw_cyclonedds_cpp sets for the default profile; XCDR1 is the encoding ROS 2 nodes accept.
+def _qos(kind: Kind, depth: int, transient_local: bool) -> Qos:
+    # What rmw_cyclonedds_cpp sets for the default profile; XCDR1 is the encoding ROS 2 nodes accept;
+    # the user data is the type hash of Iron and later (not matched on: informative).
     return Qos(Policy.Reliability.Reliable(duration(seconds=1)),
                Policy.History.KeepLast(depth),
                Policy.Durability.TransientLocal if transient_local else Policy.Durability.Volatile,
-               Policy.DataRepresentation(use_cdrv0_representation=True))
+               Policy.DataRepresentation(use_cdrv0_representation=True),
+               Policy.Userdata(data=f"typehash={TYPE_HASHES[kind]};".encode()))
 
 
 def _delete(entity: object) -> None:
@@ -205,7 +208,7 @@ class Ros2Bus(Bus):
 
     def publisher(self, topic: str, kind: Kind, *, latched: bool = False, depth: int = 100) -> Publish:
         """A function publishing one message dictionary of ``kind`` on ``topic`` (transient local if ``latched``)."""
-        writer = DataWriter(self._participant, self._topic(topic, kind), qos=_qos(depth, latched))
+        writer = DataWriter(self._participant, self._topic(topic, kind), qos=_qos(kind, depth, latched))
         self._writers.append(writer)
         self._match_known_readers(writer)
 
@@ -246,7 +249,7 @@ class Ros2Bus(Bus):
         """
         dds_topic = self._topic(topic, kind)
         transient = dds_topic.name == "rt/tf_static"
-        reader = DataReader(self._participant, dds_topic, qos=_qos(depth, transient))
+        reader = DataReader(self._participant, dds_topic, qos=_qos(kind, depth, transient))
         condition = ReadCondition(reader, _ALL)
         with self._lock:
             self._readers[condition] = (reader, topic, kind, callback)

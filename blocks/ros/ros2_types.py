@@ -204,6 +204,19 @@ KIND_TYPES: dict[str, type[IdlStruct]] = {
 }
 
 
+#: Each kind's RIHS01 type hash (REP 2011) as ROS 2 Iron and later compute it from the definition:
+#: their middlewares put ``typehash=<hash>;`` in every endpoint's user data, and ``ros2 topic info -v``
+#: and rosbag2 read it from there.  ``tests/ros/test_ros2_types.py`` recomputes each with rosbags.
+TYPE_HASHES: dict[str, str] = {
+    "audio": "RIHS01_6387433d3f05359ca98ae5fac6f7e783e869d0e4599610abec162d98a583dbb0",
+    "source_audio": "RIHS01_344577cbb0296d521a7549578d6f5ba7ba140fd7a7e986426494982c5fb9b34b",
+    "manyears_tracked": "RIHS01_988e6967874db22213fcbf03d9e0b6db7b725b565ff5aa9299a37cdfa3721239",
+    "odas_sst": "RIHS01_578d8fb237e589b9ca488a1ed95e95326c06f6d9e1eb7a911c7272174e7486fd",
+    "pose": "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+    "tf": "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+}
+
+
 def ros_type_name(cls: type[IdlStruct]) -> str:
     """``pkg/msg/Name`` of a struct named ``pkg::msg::dds_::Name_``."""
     package, _, _, name = cls.__idl_typename__.split("::")

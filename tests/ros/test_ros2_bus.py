@@ -60,6 +60,31 @@ def test_ros2_another_process_reads_what_flowears_publishes(ros2_env: dict) -> N
         assert len(m["cdr"]) - len(reference) < 4
 
 
+def test_ros2_endpoints_carry_the_type_hash_as_ros2_does(ros2_env: dict) -> None:
+    from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication
+    from cyclonedds.core import Policy
+    from cyclonedds.domain import DomainParticipant
+
+    from flowears.blocks.ros.ros2_types import TYPE_HASHES
+
+    bus = _bus("flowears_test")
+    try:
+        bus.publisher(f"{ros2_env['prefix']}/pose", "pose")
+        looker = DomainParticipant(ros2_env["domain"])
+        reader = BuiltinDataReader(looker, BuiltinTopicDcpsPublication)
+        deadline = time.monotonic() + 10
+        while True:
+            found = [p for p in reader.read(N=64) if p.topic_name == f"rt{ros2_env['prefix']}/pose"]
+            if found or time.monotonic() > deadline:
+                break
+            time.sleep(0.02)
+        assert found and found[0].type_name == "geometry_msgs::msg::dds_::PoseStamped_"
+        assert bytes(found[0].qos[Policy.Userdata].data) == f"typehash={TYPE_HASHES['pose']};".encode()
+        del reader, looker
+    finally:
+        bus.close()
+
+
 def test_ros2_flowears_subscriber_reads_flowears_publisher(ros2_env: dict) -> None:
     sent = sample_messages()["audio"]
     got = []

@@ -78,3 +78,12 @@ def test_ros2_audio_bytes_take_the_fast_path() -> None:
 
     for cls in (AudioFrame, SourceAudioFrame):
         assert isinstance(cls.__idl__.v1_machine.members_machines["data"], BytesMachine)
+
+
+@pytest.mark.parametrize("store_name", ["ros2_jazzy", "ros2_kilted"])
+def test_ros2_type_hashes_are_rosbags_rihs01(store_name: str) -> None:
+    require_ros2()
+    from flowears.blocks.ros.ros2_types import KIND_TYPES, TYPE_HASHES, ros_type_name
+
+    store = typestore(store_name)
+    assert TYPE_HASHES == {kind: store.hash_rihs01(ros_type_name(cls)) for kind, cls in KIND_TYPES.items()}
