@@ -6,7 +6,7 @@ import numpy as np
 
 from flowears.arrays import SPEED_OF_SOUND, MicArray
 from flowears.block import BlockError, StreamMeta
-from flowears.blocks.geometry import NearField, path_lengths
+from flowears.blocks.geometry import NearField, centroid
 
 _BLOCK = 32  # bins per block of the two-level phase table
 
@@ -41,6 +41,9 @@ class Steering:
         self.positions = np.asarray(positions, dtype=np.float64)
         self.near_field = near_field if near_field is not None else NearField()
         self.m = self.positions.shape[0]
+        # path_lengths' constants, once: the microphones from the centroid and the source distance
+        self._rel = self.positions - centroid(self.positions)
+        self._r = self.near_field.source_distance
         self.k = frame_length // 2 + 1
         # Phase per bin and per metre of path. exp(-j w_k d) for k = 32 i + j is computed as
         # exp(-j 32 i w_1 d) exp(-j j w_1 d): 48 sines and cosines per microphone instead of K.
@@ -66,10 +69,15 @@ class Steering:
             ``(S, M, K)`` complex64, unit-magnitude entries.
         """
         d = np.asarray(directions, dtype=np.float64)
-        norm = np.linalg.norm(d, axis=-1, keepdims=True)
-        d = np.divide(d, norm, out=np.zeros_like(d), where=norm > 0)
-        path = path_lengths(d, self.positions, self.near_field)            # (S, M) metres behind the centroid
-        path *= norm > 0                                                    # no direction: no delay
+        norm = np.sqrt(np.add.reduce(d * d, axis=-1, keepdims=True))       # np.linalg.norm's operations
+        some = norm > 0
+        if some.all():
+            d = d / norm
+        else:
+            d = np.divide(d, norm, out=np.zeros_like(d), where=some)
+        path = self._paths(d)                                               # (S, M) metres behind the centroid
+        if not some.all():
+            path *= some                                                    # no direction: no delay
         theta = (path * -self._w1).astype(np.float32)                       # phase step per bin, rad
         angle = theta[:, :, None] * self._grid                            # float32: ~1e-5 rad at 500 rad
         table = np.empty(angle.shape, np.complex64)
@@ -81,6 +89,15 @@ class Steering:
             return np.ascontiguousarray(full[:, :, : self.k])
         out[...] = full[:, :, : self.k].reshape(out.shape)
         return out
+
+
+    def _paths(self, u: np.ndarray) -> np.ndarray:
+        """:func:`~flowears.blocks.geometry.path_lengths` of unit vectors ``u`` ``(S, 3)`` to this array (its
+        operations, with the constants computed once)."""
+        if self._r is None:
+            return -(u @ self._rel.T)
+        diff = (self._r * u)[..., None, :] - self._rel
+        return np.sqrt(np.add.reduce(diff * diff, axis=-1)) - self._r
 
 
 def array_from(block_array: MicArray | None, meta: StreamMeta, who: str) -> MicArray:
