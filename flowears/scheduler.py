@@ -215,6 +215,9 @@ class Scheduler:
         # Gather, per block, where each input comes from: (source block, port).
         self._wiring = {b: [(port, e.src, e.src_port) for port, e in checked.in_edges[b].items()]
                         for b in checked.order}
+        # per block, what each call's outputs are checked against: (port, shape after T, dtype or None)
+        self._out_checks = {b: [(port, tuple(spec.shape), None if spec.dtype is None else np.dtype(spec.dtype))
+                                for port, spec in specs.items()] for b, specs in checked.out_specs.items()}
 
     # ----------------------------------------------------------------- taps
     def _resolve_taps(self, taps: list[str]) -> dict[str, tuple[str, str]]:
@@ -586,20 +589,19 @@ class Scheduler:
         return n
 
     def _checked_outputs(self, b: str, got: Any, n: int | None) -> dict[str, np.ndarray]:
-        specs = self.g.out_specs[b]
-        block = self.g.blocks[b]
         if not isinstance(got, dict):
-            raise RunError(f"block {b!r} ({block.type_name}).process returned {type(got).__name__}, "
-                           f"expected a dict of its outputs {list(specs)}")
-        for port, spec in specs.items():
+            raise RunError(f"block {b!r} ({self.g.blocks[b].type_name}).process returned {type(got).__name__}, "
+                           f"expected a dict of its outputs {list(self.g.out_specs[b])}")
+        for port, tail, dtype in self._out_checks[b]:
             arr = got.get(port)
             if arr is None:
-                raise RunError(f"block {b!r} ({block.type_name}) did not return its output {port!r}")
-            want = (n if n is not None else arr.shape[0], *spec.shape)
-            if arr.shape != want:
-                raise RunError(f"block {b!r} ({block.type_name}) returned {port!r} of shape {arr.shape}, "
-                               f"declared {want} (T, {', '.join(map(str, spec.shape))})")
-            if spec.dtype is not None and arr.dtype != spec.dtype:
-                raise RunError(f"block {b!r} ({block.type_name}) returned {port!r} as {arr.dtype}, "
-                               f"declared {np.dtype(spec.dtype).name}")
+                raise RunError(f"block {b!r} ({self.g.blocks[b].type_name}) did not return its output {port!r}")
+            shape = arr.shape
+            if shape[1:] != tail or not shape or (n is not None and shape[0] != n):
+                want = (n if n is not None else (shape[0] if shape else "T"), *tail)
+                raise RunError(f"block {b!r} ({self.g.blocks[b].type_name}) returned {port!r} of shape {shape}, "
+                               f"declared {want} (T, {', '.join(map(str, tail))})")
+            if dtype is not None and arr.dtype != dtype:
+                raise RunError(f"block {b!r} ({self.g.blocks[b].type_name}) returned {port!r} as {arr.dtype}, "
+                               f"declared {dtype.name}")
         return got

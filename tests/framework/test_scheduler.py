@@ -242,3 +242,46 @@ def test_entry_point_blocks_are_found(tmp_path, monkeypatch):
         assert cls.__name__ == "Gate" and "plugin.Gate" in library_blocks()
     finally:
         library_blocks.cache_clear()
+
+
+BROKEN = '''
+import numpy as np
+from flowears import Block, In, Out, Param
+from flowears.ports import Samples
+
+
+class Broken(Block):
+    """Returns its output wrong in the way its ``how`` says."""
+
+    samples = In(Samples("M", "H"))
+    out = Out(Samples("M", "H"))
+    how = Param(str, default="shape")
+
+    def process(self, samples):
+        if self.how == "shape":
+            return {"out": samples[:, :, :-1]}
+        if self.how == "frames":
+            return {"out": np.concatenate([samples, samples])}
+        if self.how == "dtype":
+            return {"out": samples.astype(np.float64)}
+        if self.how == "missing":
+            return {}
+        return [samples]
+'''
+
+
+@pytest.mark.parametrize("how, message", [
+    ("shape", r"returned 'out' of shape \((\d+), 2, 255\), declared \(\1, 2, 256\) \(T, 2, 256\)"),
+    ("frames", r"returned 'out' of shape \((\d+), 2, 256\), declared \(\d+, 2, 256\)"),
+    ("dtype", r"returned 'out' as float64, declared float32"),
+    ("missing", r"did not return its output 'out'"),
+    ("list", r"\.process returned list, expected a dict of its outputs \['out'\]"),
+])
+def test_a_block_returning_the_wrong_outputs_is_named(tmp_path, how, message):
+    from flowears.scheduler import RunError
+
+    (tmp_path / "my_blocks.py").write_text(BROKEN)
+    sf.write(tmp_path / "in.wav", np.zeros((256 * 4, 2), np.float32), 16000, subtype="FLOAT")
+    graph = _graph(tmp_path, "./my_blocks.py:Broken", f", how: {how}")
+    with pytest.raises(RunError, match=r"block 'gate' \(\./my_blocks\.py:Broken\) ?" + message):
+        flowears.run(graph, args={"input": str(tmp_path / "in.wav")}, output_dir=tmp_path, processes=1)
