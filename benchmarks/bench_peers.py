@@ -16,6 +16,9 @@ machine is shared: absolute times move with its load, ratios much less); the tab
 and its range.  Also measured: ``flowears check graphs/manyears.yaml`` (CPU) and how long after its start a
 live-path run writes its first line of ``tracks.jsonl`` (wall time).
 
+``--bytecode`` compiles the trees' modules to bytecode first, as an installed package has them (this machine sets
+PYTHONDONTWRITEBYTECODE=1, so that otherwise every run compiles every module it imports, about 0.1 CPU-s).
+
 ``--soak MINUTES`` adds a live run at batch 1 through a JACK dummy server (``benchmarks/soak_live.py``, the
 16-microphone uma16, one process).
 A benchmark, not a test: CI does not build ManyEars C.
@@ -197,6 +200,10 @@ def main() -> None:
     parser.add_argument("--baseline", type=Path, default=None,
                         help="another flowears source tree (e.g. a git worktree of an older commit) timed beside")
     parser.add_argument("--only", default="", help="comma-separated words: run only the configurations naming one")
+    parser.add_argument("--bytecode", action="store_true",
+                        help="compile each tree's flowears/ and blocks/ to bytecode first (__pycache__, as an "
+                             "installed package has it): without it, a machine with PYTHONDONTWRITEBYTECODE=1 compiles "
+                             "every module a run imports, in every run")
     parser.add_argument("--soak", type=float, default=0.0, metavar="MINUTES",
                         help="also a live soak through a JACK dummy server (benchmarks/soak_live.py)")
     ns = parser.parse_args()
@@ -220,6 +227,11 @@ def main() -> None:
             words = [w.strip().lower() for w in ns.only.split(",") if w.strip()]
             configs = [c for c in configs if any(w in c.name.lower() for w in words)]
         trees = [ROOT] + ([ns.baseline.resolve()] if ns.baseline else [])
+        if ns.bytecode:
+            for tree in trees:
+                subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "flowears"), str(tree / "blocks")],
+                               check=True, stdout=subprocess.DEVNULL)
+            print("bytecode compiled in " + ", ".join(str(t) for t in trees))
         check_cpu: dict[Path, list[float]] = {t: [] for t in trees}
         first_line: dict[Path, list[float]] = {t: [] for t in trees}
         for r in range(ns.rounds):
