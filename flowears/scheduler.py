@@ -14,7 +14,6 @@ valid; a second signal stops at once (the files are still closed).
 from __future__ import annotations
 
 import math
-import multiprocessing
 import os
 import signal
 import sys
@@ -32,7 +31,17 @@ from flowears.block import BlockError, Clock, ParamProblems, RunContext, Source
 from flowears.check import CheckedGraph
 from flowears.diagnostics import did_you_mean
 from flowears.progress import LiveMonitor, Progress
-from flowears.stages import BatchHeader, CorePinning, StagePlan, StageProcess, fork_available, plan_stages, send
+from flowears.stages import (
+    BatchHeader,
+    CorePinning,
+    StagePlan,
+    StageProcess,
+    data_pipe,
+    fork_available,
+    keep_freed_memory,
+    plan_stages,
+    send,
+)
 
 LIVE_CATCH_UP = 16  # hops a live source may hand over at once when processing fell behind
 PACED_BATCH = 0.05  # seconds of audio per batch of a --pace run: the page follows in steps this small
@@ -323,9 +332,12 @@ class Scheduler:
         failure: BaseException | None = None
         try:
             if plan is not None:
+                # The pipeline's stage 0 keeps freed memory for the next batch, as the forked stages do
+                # (flowears.stages.keep_freed_memory: no page faults a batch for its arrays of a few MB).
+                keep_freed_memory()
                 # Fork the later stages before anything starts here: each process opens only its own files.
                 pinning = CorePinning(len(plan.blocks))
-                inbox, first = multiprocessing.Pipe(duplex=False)
+                inbox, first = data_pipe()
                 for index in range(1, len(plan.blocks)):
                     stage = StageProcess(index, plan, inbox, self._stage_step, partial(self._start_block,
                                          report=progress), lambda b: self.g.blocks[b].stop(), self._taps, self.clock,

@@ -63,6 +63,23 @@ def die_with_parent(parent: int) -> None:
         raise ParentDied
 
 
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3   # mallopt parameters (malloc.h)
+
+
+def keep_freed_memory() -> None:
+    """In a forked stage: let glibc's malloc keep and reuse freed blocks of up to 64 MB instead of giving each
+    back to the system and mapping it anew (each batch's arrays of a few MB would otherwise cost a page fault
+    per 4 KiB page, every batch: a tenth of a CPU-second of system time on a 10 s recording).  A stage's memory
+    then stays at its largest batch's.  Not glibc: nothing changes."""
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(M_MMAP_THRESHOLD, 64 << 20)
+    mallopt(M_TRIM_THRESHOLD, 256 << 20)
+
+
 def partition(costs: list[float], parts: int) -> list[int]:
     """Cut a sequence of block costs into ``parts`` consecutive stages of balanced cost.
 
@@ -193,7 +210,7 @@ class StageProcess:
         self.outbox: Connection | None = None       # this stage's sending end, used in its process
         self.next_inbox: Connection | None = None   # the receiving end, for the next stage
         if not self.last:
-            self.next_inbox, self.outbox = multiprocessing.Pipe(duplex=False)
+            self.next_inbox, self.outbox = data_pipe()
         self.results_recv, self.results_send = multiprocessing.Pipe(duplex=False)
         self.process = multiprocessing.get_context("fork").Process(
             target=self._main, name=f"flowears-stage-{index}", daemon=True)
@@ -218,6 +235,7 @@ class StageProcess:
         profile: dict[str, list[float]] = {b: [0.0, 0] for b in mine}
         try:
             die_with_parent(self._parent)
+            keep_freed_memory()
             if self.cpu is not None:
                 os.sched_setaffinity(0, {self.cpu})
             self._run(report, mine, started, profile)
@@ -252,7 +270,7 @@ class StageProcess:
         forward = self.plan.needs[self.index + 1] if not self.last else set()
         while True:
             try:
-                message = self.inbox.recv()
+                message = receive(self.inbox)
             except EOFError:  # the main process died: stop cleanly
                 break
             kind = message[0]
@@ -374,9 +392,67 @@ class CorePinning:
             os.sched_setaffinity(0, self._saved)
 
 
+F_SETPIPE_SZ = 1031          # fcntl command (linux/fcntl.h)
+PIPE_BYTES = 1 << 20         # the pipeline's pipes: 1 MiB (Linux's default most for a user), not 64 KiB
+
+
+def data_pipe() -> tuple[Connection, Connection]:
+    """A one-way pipe ``(receiving end, sending end)`` for the batches between two stages.
+
+    Enlarged to ``PIPE_BYTES`` where the system allows (Linux): a batch of 64 frames of the ManyEars graph is
+    about 3 MB, which a 64 KiB pipe passes in 48 pieces, each a wake-up of the other process (measured: a
+    tenth of a CPU-second of system time on a 10 s recording).
+    """
+    recv, snd = multiprocessing.Pipe(duplex=False)
+    try:
+        import fcntl
+
+        fcntl.fcntl(snd.fileno(), F_SETPIPE_SZ, PIPE_BYTES)
+    except (ImportError, OSError, ValueError):  # not Linux, or a lower limit: the default size
+        pass
+    return recv, snd
+
+
 def send(conn: Connection, message: tuple) -> None:
-    """Send one message down the pipeline (pickled once, in one piece)."""
-    conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+    """Send one message down the pipeline: the message pickled without its arrays' data, then each array's bytes.
+
+    The arrays go out of band (pickle protocol 5): their memory is written to the pipe as it is, with no
+    pickled copy of it (a batch of 64 frames of the ManyEars graph is about 3 MB); an array that is not one
+    C-order block is made one first, as pickling it in band would (the receiver gets the same C-order array).
+    """
+    message = tuple(_contiguous(part) for part in message)
+    buffers: list[pickle.PickleBuffer] = []
+    head = pickle.dumps(message, protocol=5, buffer_callback=buffers.append)
+    views = [b.raw() for b in buffers]
+    sizes = np.array([len(views), *(v.nbytes for v in views)], np.int64)
+    conn.send_bytes(sizes.tobytes() + head)
+    for v in views:
+        conn.send_bytes(v)
+
+
+def receive(conn: Connection) -> Any:
+    """A message of :func:`send`; its arrays are writable and own the memory they were received into."""
+    data = memoryview(conn.recv_bytes())
+    count = int(np.frombuffer(data[:8], np.int64)[0])
+    sizes = np.frombuffer(data[8:8 * (count + 1)], np.int64).tolist()
+    buffers = []
+    for n in sizes:
+        buf = bytearray(n)
+        if n:
+            conn.recv_bytes_into(buf)
+        else:
+            conn.recv_bytes()
+        buffers.append(buf)
+    return pickle.loads(data[8 * (count + 1):], buffers=buffers)
+
+
+def _contiguous(part: Any) -> Any:
+    """``part`` with its arrays (directly or in a dict's values) in C order."""
+    if isinstance(part, np.ndarray):
+        return part if part.flags.c_contiguous else np.ascontiguousarray(part)
+    if isinstance(part, dict):
+        return {k: _contiguous(v) for k, v in part.items()}
+    return part
 
 
 def fork_available() -> bool:

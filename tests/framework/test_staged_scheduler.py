@@ -184,3 +184,27 @@ def test_a_program_with_other_threads_runs_in_one_process(tmp_path):
         other.join()
     assert len(result.stages) == 1
     assert len(flowears.run(graph, output_dir=tmp_path, batch=8, processes=2).stages) == 2
+
+
+def test_messages_between_stages_keep_their_arrays():
+    """send/receive: arrays out of band, as C-order writable copies with the same values, dtypes and shapes."""
+    from flowears.stages import BatchHeader, receive, send
+
+    rng = np.random.default_rng(0)
+    spectra = (rng.standard_normal((8, 3, 5)) + 1j * rng.standard_normal((8, 3, 5))).astype(np.complex64)
+    arrays = {("stft", "spectra"): spectra.transpose(1, 0, 2),       # a view, not C order
+              ("noise", "noise"): rng.random((3, 8, 5)).astype(np.float32),
+              ("loc", "potentials"): np.zeros((0, 4, 5), np.float32),
+              ("x", "int"): np.arange(6, dtype=np.int64).reshape(2, 3)}
+    recv, snd = multiprocessing.Pipe(duplex=False)
+    header = BatchHeader(7, 3, 1536, False)
+    send(snd, ("batch", header, arrays))
+    send(snd, ("end",))
+    kind, got_header, got = receive(recv)
+    assert (kind, got_header) == ("batch", header)
+    assert got.keys() == arrays.keys()
+    for key, want in arrays.items():
+        assert got[key].dtype == want.dtype and got[key].shape == want.shape
+        np.testing.assert_array_equal(got[key], want)
+        assert got[key].flags.c_contiguous and got[key].flags.writeable
+    assert receive(recv) == ("end",)
