@@ -31,6 +31,8 @@ SIGNATURES = {
     "flowears_gss_adapt": [_P, _P, _P, _P, _P, _I, _I, _I, ctypes.c_double, ctypes.c_float, ctypes.c_float,
                            ctypes.c_float, ctypes.c_int],
     "flowears_gss_fused_available": [],
+    "flowears_gss_step": [_P, _P, _P, _P, _I, _I, _I, ctypes.c_double, ctypes.c_float, ctypes.c_float, ctypes.c_float,
+                          ctypes.c_float, ctypes.c_float, ctypes.c_float, ctypes.c_int, ctypes.c_int, ctypes.c_int],
     "flowears_pf_recursion": [_P, _I, _I, _P, _P, _P, _P, _P, _P],
     "flowears_pf_smooth3": [_P, _I, _I, _P, _P],
     "flowears_pf_gain_arg": [_P, _P, _P, _P, _P, _P, _I, _I, _P, _P],

@@ -47,7 +47,9 @@ def frame_stream(history: np.ndarray, samples: np.ndarray) -> tuple[np.ndarray, 
     signal[:, :keep] = history
     signal[:, keep:].reshape(m, t, h)[...] = samples.transpose(1, 0, 2)
     s0, s1 = signal.strides
-    frames = np.lib.stride_tricks.as_strided(signal, (m, t, keep + h), (s0, h * s1, s1), writeable=False)
+    # as_strided's view, built directly (as_strided costs more than the rest of this function at T = 1)
+    frames = np.ndarray((m, t, keep + h), np.float32, buffer=signal, strides=(s0, h * s1, s1))
+    frames.flags.writeable = False
     return frames, signal[:, signal.shape[1] - keep:].copy()
 
 

@@ -262,3 +262,66 @@ int flowears_gss_adapt(float *w, const float *v, const float *vc, const float *p
     if (fused) return gss_fused(w, v, vc, power, y, n, m, k, c_scale, geo, shrink, floor_);
     return gss_plain(w, v, vc, power, y, n, m, k, c_scale, geo, shrink, floor_);
 }
+
+/* One frame of GeometricSourceSeparation.process after its steering vectors: the microphones' power
+ * nx = Re(sum over mm of X conj X) / M (from +0, numpy's order), the running power (the frame's own at first:
+ * first = 1; else power ns + (1 - ns) nx, floored), the adaptation step on v = [X; A] (its conjugate made here:
+ * exact), and the DC (and Nyquist) outputs made real.  power: (k,) float32, updated; the rest as
+ * flowears_gss_adapt.  Returns 0, or -1 without memory. */
+#define NX_POWER_BODY(CMUL)                                                                                     \
+    for (int64_t kk = 0; kk < k; kk++) {                                                                       \
+        float acc = 0.0f;                                                                                      \
+        for (int64_t mm = 0; mm < m; mm++) {                                                                   \
+            const float xr = v[2 * (mm * k + kk)], xi = v[2 * (mm * k + kk) + 1];                              \
+            float re, im;                                                                                      \
+            CMUL(xr, xi, xr, -xi, re, im);                                                                     \
+            (void)im;                                                                                          \
+            acc += re;                                                                                         \
+        }                                                                                                      \
+        const float nx = acc * inv_m;                                                                          \
+        if (first) {                                                                                           \
+            power[kk] = nx;                                                                                    \
+        } else {                                                                                               \
+            float p = power[kk] * ns;                                                                          \
+            p += one_minus_ns * nx;                                                                            \
+            power[kk] = (p != p || p >= floor_) ? p : floor_;                                                  \
+        }                                                                                                      \
+    }
+
+static void nx_power_plain(const float *v, float *power, int64_t m, int64_t k, float floor_, float ns,
+                           float one_minus_ns, float inv_m, int first)
+{
+    NX_POWER_BODY(CMUL_PLAIN)
+}
+
+#if defined(GSS_AVX2)
+__attribute__((target("avx2,fma")))
+#endif
+static void nx_power_fused(const float *v, float *power, int64_t m, int64_t k, float floor_, float ns,
+                           float one_minus_ns, float inv_m, int first)
+{
+    NX_POWER_BODY(CMUL_FUSED)
+}
+
+int flowears_gss_step(float *w, const float *v, float *power, float *y, int64_t n, int64_t m, int64_t k,
+                      double c_scale, float geo, float shrink, float floor_, float ns, float one_minus_ns, float inv_m,
+                      int first, int nyquist, int fused)
+{
+    const int64_t total = 2 * (n + 1) * m * k;
+    float *vc = (float *)malloc(sizeof(float) * (size_t)total);
+    if (!vc) return -1;
+    for (int64_t i = 0; i < total; i += 2) {
+        vc[i] = v[i];
+        vc[i + 1] = -v[i + 1];
+    }
+    if (fused) nx_power_fused(v, power, m, k, floor_, ns, one_minus_ns, inv_m, first);
+    else nx_power_plain(v, power, m, k, floor_, ns, one_minus_ns, inv_m, first);
+    int status = flowears_gss_adapt(w, v, vc, power, y, n, m, k, c_scale, geo, shrink, floor_, fused);
+    free(vc);
+    if (status) return status;
+    for (int64_t s = 0; s < n; s++) {
+        y[2 * (s * k) + 1] = 0.0f;
+        if (nyquist) y[2 * (s * k + k - 1) + 1] = 0.0f;
+    }
+    return 0;
+}

@@ -226,6 +226,27 @@ class GeometricSourceSeparation:
             np.subtract.reduce(terms, axis=0, out=w[s])
 
     # ------------------------------------------------------------------- frames
+    def _steps_compiled(self, w: np.ndarray, v: np.ndarray, fresh: np.ndarray | None, b: dict, form: int
+                        ) -> np.ndarray:
+        """The frames ``v`` ``(L, S'+1, M, K)`` of one run in C (``_gss.c``: power, step, real DC and Nyquist);
+        ``fresh``: the rows that start from the geometry at the first frame (None: not the run's first chunk).
+        The separated ``(L, S', K)``."""
+        lib = native.library()
+        frames, n = v.shape[0], w.shape[0]
+        y = np.empty((frames, n, self.k), np.complex64)
+        ns = self.norm_smoothing
+        for i in range(frames):
+            if i == 0 and fresh is not None and fresh.any():
+                w[fresh] = self.initial_rows(v[0, 1:])[fresh]
+            first = self.power is None
+            if first:
+                self.power = np.empty(self.k, np.float32)
+            native.check(lib.flowears_gss_step(
+                _addr(w), _addr(v[i]), _addr(self.power), _addr(y[i]), n, self.m, self.k,
+                4 / self.m * self.j1_weight * self.mu, b["geo"], b["shrink"], _NORM_FLOOR, ns, 1 - ns,
+                np.float32(1 / self.m), int(first), int(self.nyquist), form))
+        return y
+
     def _follow_power(self, nx: np.ndarray) -> None:
         """Running microphone power from this frame's ``||X||^2 / M`` ``nx`` ``(K,)``.
 
@@ -268,6 +289,7 @@ class GeometricSourceSeparation:
         x = np.asarray(spectra, np.complex64)
         ids = np.rint(tracks[:, :, 0]).astype(np.int64)
         inv_m = np.float32(1 / self.m)
+        form = compiled_form()
         for t0, t1 in slot_runs(ids):
             new, active = slot_changes(ids[t0], self.ids)
             if np.any(ids[t0] != self.ids):
@@ -287,6 +309,9 @@ class GeometricSourceSeparation:
                 v, vc = b["v"][: c1 - c0], b["vc"][: c1 - c0]          # [X; A] per frame and conj
                 v[:, 0] = x[c0:c1]
                 self.steering.vectors(tracks[c0:c1, act, 1:4].reshape(-1, 3), out=v[:, 1:])
+                if form is not None and w.flags.c_contiguous:
+                    out[c0:c1, act] = self._steps_compiled(w, v, fresh if c0 == t0 else None, b, form)
+                    continue
                 np.conjugate(v, out=vc)
                 nx = (x[c0:c1] * vc[:, 0]).real.sum(axis=1) * inv_m
                 y = np.empty((c1 - c0, n, self.k), np.complex64)
@@ -340,7 +365,19 @@ def compiled_form() -> int | None:
         native.check(lib.flowears_gss_adapt(_addr(w_c), _addr(v), _addr(vc), _addr(power),
                                             _addr(y_c), n, m, k, 4 / m * gss.j1_weight * gss.mu, b["geo"],
                                             b["shrink"], _NORM_FLOOR, form))
-        if w_c.tobytes() == w_ref.tobytes() and y_c.tobytes() == y_ref.tobytes():
+        if w_c.tobytes() != w_ref.tobytes() or y_c.tobytes() != y_ref.tobytes():
+            continue
+        # and the whole frame of _steps_compiled: the microphones' power (a first frame) and the step
+        nx = (v[0] * vc[0]).real.sum(axis=0) * np.float32(1 / m)
+        w_ref, y_ref = w.copy(), np.empty((n, k), np.complex64)
+        gss._adapt_numpy(w_ref, v, vc, nx, y_ref)
+        y_ref[:, 0], y_ref[:, -1] = y_ref[:, 0].real, y_ref[:, -1].real
+        w_c, y_c, p_c = w.copy(), np.empty((n, k), np.complex64), np.empty(k, np.float32)
+        native.check(lib.flowears_gss_step(_addr(w_c), _addr(v), _addr(p_c), _addr(y_c), n, m, k,
+                                           4 / m * gss.j1_weight * gss.mu, b["geo"], b["shrink"], _NORM_FLOOR,
+                                           np.float32(0.99), np.float32(1) - np.float32(0.99), np.float32(1 / m), 1, 1,
+                                           form))
+        if p_c.tobytes() == nx.tobytes() and w_c.tobytes() == w_ref.tobytes() and y_c.tobytes() == y_ref.tobytes():
             return form
     return None
 
