@@ -180,13 +180,21 @@ def sample_messages(prefix: str = "") -> dict[str, dict]:
 
 
 class Peer:
-    """The other process: a plain Cyclone DDS reader of some topics (see the module's docstring)."""
+    """The other process: a plain Cyclone DDS reader of some topics (see the module's docstring).
+
+    A peer that a test did not stop (it failed first) is killed after the test (``conftest.py``): its
+    reader thread would otherwise stay for the rest of the session, and the scheduler forks no stages
+    in a process that runs other threads.
+    """
+
+    running: set[Peer] = set()
 
     def __init__(self, env: dict, topics: dict[str, str], writers: dict[str, str] | None = None) -> None:
         specs = [f"{t}:{k}" for t, k in topics.items()] + [f"+{t}:{k}" for t, k in (writers or {}).items()]
         self.proc = subprocess.Popen([sys.executable, str(Path(__file__)), *specs],
                                      env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True)
+        Peer.running.add(self)
         self.lines: list[dict] = []
         self.matched: set[str] = set()
         self._ready = threading.Event()
@@ -222,12 +230,26 @@ class Peer:
 
     def stop(self) -> list[dict]:
         """End the peer; its messages: ``{"topic", "kind", "cdr": bytes}`` in arrival order."""
+        Peer.running.discard(self)
         self.proc.stdin.close()
         self.proc.wait(timeout=30)
         self._thread.join(timeout=10)
         if self.proc.returncode != 0:
             pytest.fail(f"the DDS peer exited with {self.proc.returncode}: {self.proc.stderr.read()}")
         return [{**m, "cdr": bytes.fromhex(m["cdr"])} for m in self.lines]
+
+
+    @classmethod
+    def kill_all(cls) -> int:
+        """Kill the peers still running (their tests failed before stopping them); how many there were."""
+        peers, cls.running = cls.running, set()
+        for peer in peers:
+            peer.proc.kill()
+            peer.proc.wait(timeout=30)
+            peer._thread.join(timeout=10)   # the kill closed its output: the reader thread ends
+            for pipe in (peer.proc.stdin, peer.proc.stdout, peer.proc.stderr):
+                pipe.close()
+        return len(peers)
 
 
 def _peer_main(specs: list[str]) -> None:
