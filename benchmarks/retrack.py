@@ -24,7 +24,9 @@ Usage::
 
 ``BATCH_DIR`` is a ``flowears batch`` folder (``results.csv``, ``runs/``) of a suite; ``--graph`` (default
 ``graphs/manyears.yaml``) gives the tracking block's type and parameters, ``--set`` and ``--sweep`` override
-them (``track.NAME=VALUE``, YAML values).
+them (``track.NAME=VALUE``, YAML values).  ``loc.e_t`` may be set or swept too: the localizer's energy
+threshold only maps the recorded energies to eq 6's probabilities, so a replay recomputes them (with the
+default probabilities of q = 1, 2, 3...).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ["idf1", "mota", "detection_rate", "loc_error_median_deg", "ids_per_talker", "main_id_share", "false_track_s",
         "longest_false_track_s", "swaps"]
+LOC_E_T = "loc.e_t"  # the one localizer parameter a replay can change: it only maps energies to probabilities
 HEAD = ["IDF1", "MOTA", "det", "med°", "ids/t", "main", "ghost s", "longest", "swaps"]
 
 
@@ -90,6 +93,13 @@ def run_scene(job: tuple) -> dict:
     from flowears.testing import run_block
 
     rate, hop, times, pots = _recorded(run_dir)
+    params = dict(params)
+    e_t = params.pop(LOC_E_T, None)
+    if e_t is not None:   # the localizer's threshold: eq 6's probabilities again from the recorded energies
+        from flowears.blocks.loc.srp_phat import probabilities
+
+        pots = pots.copy()
+        pots[..., 4] = probabilities(pots[..., 3], float(e_t))
     block = resolve(type_name, ROOT)(**params)
     meta = StreamMeta(sample_rate=rate, hop=hop, frame_length=2 * hop)
     tracks = run_block(block, {"potentials": pots}, meta, batch=64, block_id="track")["tracks"]
@@ -159,11 +169,12 @@ def main(argv: list[str] | None = None) -> int:
     type_name = args.type_name or type_name
     for item in args.set:
         key, _, value = item.partition("=")
-        params[key.removeprefix("track.")] = yaml.safe_load(value)
+        params[key if key == LOC_E_T else key.removeprefix("track.")] = yaml.safe_load(value)
     axes = []
     for item in args.sweep:
         key, _, values = item.partition("=")
-        axes.append([(key.removeprefix("track."), yaml.safe_load(v)) for v in values.split(",")])
+        key = key if key == LOC_E_T else key.removeprefix("track.")
+        axes.append([(key, yaml.safe_load(v)) for v in values.split(",")])
     points = [dict(p) for p in itertools.product(*axes)] if axes else [{}]
 
     scenes = []

@@ -50,6 +50,7 @@ from flowears.params import Param
 from . import compiled
 from .base import Localizer
 from .checks import array_for_run
+from .diffuse import diffuse_coherence, remove_diffuse
 from .grid import Hierarchy, dot3, hierarchy, icosphere, tangent_basis
 from .groups import DEFAULT_PROBABILITIES, Band, Detection, SearchGrid
 from .planar import fold_to_side, planar_normal
@@ -1055,7 +1056,7 @@ def probabilities(energy: np.ndarray, e_t: float, later: tuple[float, ...] = DEF
 def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
              detection: Detection = Detection(), grid: SearchGrid = SearchGrid(),
              smoother: CrossSpectrumSmoother | None = None, removal: str = "clean",
-             reestimate: int = 0, reestimate_sources: int = 2) -> np.ndarray:
+             reestimate: int = 0, reestimate_sources: int = 2, diffuse: np.ndarray | None = None) -> np.ndarray:
     """Q potential sources per frame.
 
     Parameters
@@ -1104,6 +1105,8 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
     cross = cross_spectra(y, tables)
     if smoother is not None:
         smoother.process(cross)
+    if diffuse is not None:
+        remove_diffuse(cross, diffuse)
     weight_mean = mean_weights(cross[2]) if removal == "clean" and count > 1 else None
     relax = reestimate > 0 and removal == "clean" and count > 1 and reestimate_sources > 0
     original = cross[:2].copy() if relax else None
@@ -1188,6 +1191,7 @@ class SrpPhat(Localizer):
                        doc="passes re-estimating each of the first sources with the others removed (RELAX); "
                            "0: off. Removes the pull of a simultaneous talker (removal 'clean' only)")
     reestimate_sources = Param(int, default=2, ge=1, le=16, doc="how many of the first sources are re-estimated")
+    diffuse = Param(bool, default=False, doc="take the diffuse field's share out of the smoothed cross-spectra")
 
     def check_params(self) -> list[tuple[str, str]]:
         if self.removal == "projection" and self.smoothing:
@@ -1216,10 +1220,12 @@ class SrpPhat(Localizer):
         self._normal = planar_normal(arr.positions)  # planar arrays: report the listening side only
         alpha = float(np.exp(-1.0 / (meta.frame_rate * self.smoothing))) if self.smoothing else 0.0
         self._smoother = CrossSpectrumSmoother(self._tables.pairs.shape[0], self._tables.bins.size, alpha)
+        self._diffuse = (diffuse_coherence(self._tables.pair_vectors, self._tables.omega) if self.diffuse
+                         else None)
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
         out = srp_phat(spectra, weights, self._tables, self.detection, self.grid, self._smoother, self.removal,
-                       self.reestimate, self.reestimate_sources)
+                       self.reestimate, self.reestimate_sources, self._diffuse)
         out = fold_to_side(out, self._normal)
         return {"potentials": out}
 

@@ -47,3 +47,38 @@ def direction(azimuth: float | np.ndarray, elevation: float | np.ndarray) -> np.
     az = np.radians(np.asarray(azimuth, float))
     el = np.radians(np.asarray(elevation, float))
     return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1)
+
+
+def fold_to_listening_side(directions: np.ndarray, positions: np.ndarray | None) -> np.ndarray:
+    """Directions as a planar array reports them: reflected to the side its plane's normal points to.
+
+    Microphones in one plane hear a source and its mirror image through the plane alike, so the
+    localizers report every direction on one side (``flowears.blocks.loc.planar``).  Scoring a planar
+    array against the unfolded truth would count a talker 10 degrees below a horizontal board as 20 degrees
+    off, an error no localizer on that board can avoid; scored against the folded truth, only what the
+    array can resolve counts.  3-D arrays (and a truth without microphone positions) are left as they are.
+
+    Parameters
+    ----------
+    directions : numpy.ndarray
+        ``(..., 3)`` unit vectors in the array frame.
+    positions : numpy.ndarray or None
+        ``(M, 3)`` microphone positions, metres.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(..., 3)`` a folded copy, or ``directions`` itself.
+    """
+    if positions is None or len(positions) < 3:
+        return directions
+    from flowears.blocks.loc.planar import planar_normal  # the localizers' own test and orientation
+
+    normal = planar_normal(np.asarray(positions, float))
+    if normal is None:
+        return directions
+    d = np.array(directions, float)
+    along = d @ normal
+    behind = along < 0
+    d[behind] -= 2 * along[behind, None] * normal
+    return d

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from flowears.evaluate.geometry import fold_to_listening_side
+
 
 class EvalError(ValueError):
     """A file needed for evaluation or plotting is missing or malformed (message: file and remedy)."""
@@ -26,7 +28,8 @@ class SourceTruth:
     name : str
         The scene's name for the source.
     direction : numpy.ndarray
-        ``(K, 3)`` float64 unit vectors in the array frame (x forward, y left, z up).
+        ``(K, 3)`` float64 unit vectors in the array frame (x forward, y left, z up); for a planar array,
+        on the side the localizers report (:func:`~flowears.evaluate.geometry.fold_to_listening_side`).
     active : numpy.ndarray
         ``(K,)`` bool, the source is emitting (speech activity).
     distance : numpy.ndarray or None
@@ -318,6 +321,8 @@ def load_truth(truth: str | Path | dict, base: str | Path | None = None) -> Trut
     if not isinstance(data, dict) or not isinstance(data.get("sources"), list):
         raise EvalError(f"{where}: a ground truth needs a 'sources' list (see docs/evaluate.md)")
     period = float(data.get("frame_period", 0.01))
+    array = data.get("array")
+    positions = array.get("positions") if isinstance(array, dict) else None
     sources: list[SourceTruth] = []
     k_len = None
     for i, s in enumerate(data["sources"]):
@@ -346,7 +351,7 @@ def load_truth(truth: str | Path | dict, base: str | Path | None = None) -> Trut
         files = {k: p for k in ("dry", "reverberant", "direct") if (p := _resolve(base_dir, s.get(k)))}
         text = s.get("text")
         text = text if isinstance(text, str) else None
-        sources.append(SourceTruth(name, _unit(d), active, dist, text, files))
+        sources.append(SourceTruth(name, fold_to_listening_side(_unit(d), positions), active, dist, text, files))
     k_len = k_len or 0
     if sources and "t" in data["sources"][0]:
         t = np.asarray(data["sources"][0]["t"], float)
