@@ -1,8 +1,8 @@
 /* flowears.blocks._native: the block library's C kernels (blocks/loc/_refine.c, blocks/sep/_average.c,
- * blocks/sep/_gss.c, blocks/sep/_postfilter.c, blocks/track/_kalman.c), one shared library that setuptools builds
- * as an extension module.  Python reaches the kernels through ctypes (blocks/native.py); this module itself
- * exports one function, address(), the data pointer of a C-contiguous buffer (a numpy array) for those calls:
- * a fifth of the time of numpy's ``a.ctypes.data``, which builds a helper object on every access.
+ * blocks/sep/_gss.c, blocks/sep/_postfilter.c, blocks/track/_kalman.c, blocks/dsp/_ola.c), one shared library
+ * that setuptools builds as an extension module.  Python reaches the kernels through ctypes (blocks/native.py);
+ * this module itself exports one function, address(), the data pointer of a C-contiguous buffer (a numpy array)
+ * for those calls: a twentieth of the time of numpy's ``a.ctypes.data``, which builds a helper object each time.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>

@@ -1,13 +1,15 @@
 """The block library's C kernels (``flowears.blocks._native``), loaded through ctypes.
 
 One shared library built by ``pip install -e .`` (setup.py) from ``blocks/_native.c``, ``blocks/loc/_refine.c``,
-``blocks/sep/_average.c``, ``blocks/sep/_gss.c`` and ``blocks/sep/_postfilter.c``; optional: without a
-compiler every block runs its numpy path, as it does with ``FLOWEARS_NATIVE=0`` in the environment.  Each
-kernel reproduces a numpy function's operations in their order (built without fused multiply-adds, except
-where numpy's own loops fuse them: the complex products of ``_gss.c``, checked at start-up), so both paths
-give the same bits; the tests compare them.  ctypes and not numba: importing numba and loading its cached
-code costs about 1 CPU-second in every process, half of what ManyEars C spends on a whole 10 s recording;
-this library loads in a millisecond.
+``blocks/sep/_average.c``, ``blocks/sep/_gss.c``, ``blocks/sep/_postfilter.c``, ``blocks/track/_kalman.c`` and
+``blocks/dsp/_ola.c``; optional: without a compiler every block runs its numpy path, as it does with
+``FLOWEARS_NATIVE=0`` in the environment.  Each kernel reproduces a numpy function's operations in their order
+(built without fused multiply-adds, except where numpy's own loops fuse them: the complex products of
+``_gss.c``, checked at start-up), so both paths give the same bits; the tests compare them.  The one exception
+is the Kalman bank (``_kalman.c``), whose numpy code goes through BLAS and numpy's own log/exp/arccos: there the
+paths agree to 1e-12 a step (its module says more).  ctypes and not numba: importing numba and loading its
+cached code costs about 1 CPU-second in every process, half of what ManyEars C spends on a whole 10 s
+recording; this library loads in a millisecond.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ SIGNATURES = {
     "flowears_pf_smooth3": [_P, _I, _I, _P, _P],
     "flowears_pf_gain_arg": [_P, _P, _P, _P, _P, _P, _I, _I, _P, _P],
     "flowears_pf_log_gain": [_P, _P, _I, _I, _P, _I, _P, _P, _P],
+    "flowears_overlap_add": [_P, _P, _I, _P, _P, _I, _I, _I, _I, _P],
     "flowears_kalman_imm_predict": [_I, _P, _P, _P, _P, _P, _P, _P, _P],
     "flowears_kalman_log_likelihood": [_I, _I, _P, _P, ctypes.c_double, ctypes.c_double, _P, _P],
     "flowears_kalman_imm_update": [_I, _I, _P, _P, _P, _P, _P, ctypes.c_double, _P, _P, _P],

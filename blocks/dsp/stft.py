@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from flowears.block import Block, BlockError, RunContext, StreamMeta
+from flowears.blocks import native
 from flowears.blocks.dsp.transforms import (
     CHUNK,
     frame_stream,
@@ -19,6 +20,7 @@ from flowears.blocks.dsp.transforms import (
     zero_spectrum_is_zero_frame,
 )
 from flowears.blocks.dsp.windows import WINDOWS, analysis_window, synthesis_window
+from flowears.blocks.native import address as _addr
 from flowears.params import Param
 from flowears.ports import In, Out, Samples, SourceAudio, SourceSpectra, Spectra
 
@@ -123,6 +125,18 @@ class Istft(Block):
             parts = irfft_frames(spectra, self._n)
         else:
             parts = irfft_frames(spectra.reshape(t * c, spectra.shape[-1])[live], self._n)
+        lib = native.library()
+        if lib is not None and parts.dtype == np.float32 and parts.flags.c_contiguous and self._acc.flags.c_contiguous:
+            # the window and the overlap-add in one C call (_ola.c), the same float32 steps as below
+            keep = self._acc.shape[1]
+            h = self._n - keep
+            out = np.empty((c, t + self._n // h - 1, h), np.float32)
+            rows = None if live is None else np.ascontiguousarray(live, np.int64)
+            native.check(lib.flowears_overlap_add(_addr(parts), None if rows is None else _addr(rows),
+                                                  parts.shape[0] if rows is None else rows.size, _addr(self._syn),
+                                                  _addr(self._acc), c, t, self._n, h, _addr(out)))
+            samples, self._acc = out[:, :t].transpose(1, 0, 2), out[:, t:].reshape(c, keep).copy()
+            return {"samples": samples}
         parts *= self._syn
         samples, self._acc = overlap_add(parts, self._acc, t, live)
         return {"samples": samples}                       # (T, C, H) view of channel-major samples
