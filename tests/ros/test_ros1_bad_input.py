@@ -156,13 +156,19 @@ def test_ros1_ctrl_c_mid_stream_loses_nothing_published(roscore: dict, tmp_path:
     listener = helper("listen", str(tmp_path / "heard.jsonl"), "/echo:audio", env=roscore, cwd=tmp_path)
     wait_line(listener, "md5")
     run = flowears("run", str(tmp_path / "echo.yaml"), "-o", str(tmp_path / "out"), env=roscore, cwd=tmp_path)
-    wait_line(listener, "connected")
+    wait_line(listener, "connected")           # the run's blocks started: rx.wav holds its header only
+    wav = tmp_path / "out" / "rx.wav"
+    header = wav.stat().st_size
     (tmp_path / "plan.json").write_text(json.dumps({"channels": CHANNELS, "rate": RATE, "length": LENGTH,
                                                     "t0_ns": 10**18, "order": list(range(300)), "interval": 0.01}))
     pub = helper("publish", "/audio", str(tmp_path / "plan.json"), env=roscore, cwd=tmp_path)
-    time.sleep(1.5)
+    deadline = time.monotonic() + 30
+    while wav.stat().st_size <= header and time.monotonic() < deadline:
+        time.sleep(0.02)                       # audio flows: the run wrote some (the plan takes 3 s)
+    time.sleep(0.2)
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=30)
+    pub.kill()                                 # the rest of the plan would go to nobody
     pub.communicate(timeout=30)
     listener.stdin.close()
     listener.wait(30)

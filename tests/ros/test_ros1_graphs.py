@@ -47,6 +47,10 @@ def runs(roscore: dict, short_input: Path, tmp_path_factory: pytest.TempPathFact
     procs: list[subprocess.Popen] = []
     record = None
     try:
+        # the reference, graphs/manyears.yaml on the same file, meanwhile (it needs nothing of ROS)
+        file_run = flowears("run", str(ROOT / "graphs" / "manyears.yaml"), "-a", f"input={short_input}", "-o",
+                            str(work / "file"), env=env, cwd=work)
+        procs.append(file_run)
         listener = helper("listen", str(work / "heard.jsonl"), "/manyears/tracked_sources:manyears",
                           "/odas/sst:odas", "/sources/postfiltered:source_audio", "/tf_static:tf",
                           "/sources/source_1/pose:pose?", env=env, cwd=work)
@@ -71,14 +75,14 @@ def runs(roscore: dict, short_input: Path, tmp_path_factory: pytest.TempPathFact
         record.wait(30)
         listener.stdin.close()
         listener.wait(30)
-        # the reference: graphs/manyears.yaml on the same file
-        _finish(flowears("run", str(ROOT / "graphs" / "manyears.yaml"), "-a", f"input={short_input}", "-o",
-                         str(work / "file"), env=env, cwd=work), "the file run")
+        _finish(file_run, "the file run")
         # the bag, replayed into the station
         station2 = flowears("run", str(STATION), "-o", str(work / "replay"), *STATION_SETS, env=env, cwd=work)
         procs.append(station2)
-        play = subprocess.run(["rosbag", "play", "-q", "--wait-for-subscribers", str(bag)], env=env, cwd=work,
-                              capture_output=True, text=True, timeout=90)
+        # at 3 times the recorded rate (the station places audio by its stamps, not by when it comes), with an
+        # outgoing queue for the whole bag (282 messages) rather than rosbag's 100
+        play = subprocess.run(["rosbag", "play", "-q", "-r", "3", "--queue=1000", "--wait-for-subscribers", str(bag)],
+                              env=env, cwd=work, capture_output=True, text=True, timeout=90)
         assert play.returncode == 0, play.stderr
         _finish(station2, "the station on the replayed bag")
     finally:

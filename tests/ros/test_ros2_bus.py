@@ -121,12 +121,16 @@ def test_ros2_no_peer_is_a_clear_error_in_bounded_time(ros2_env: dict) -> None:
     assert 0.5 <= elapsed < 3.0
 
 
-def test_ros2_peer_without_the_topic_leaves_the_subscription_waiting(ros2_env: dict, caplog) -> None:
+def test_ros2_peer_without_the_topic_leaves_the_subscription_waiting(ros2_env: dict, caplog,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     # As in ROS 1 with a master: the publisher may start later, so subscribing goes on, with a warning.
+    from flowears.blocks.ros import ros2
+
+    monkeypatch.setattr(ros2, "PEER_GRACE", 0.5)   # 2 s in use; the wait ends the same way, sooner
     topic = f"{ros2_env['prefix']}/audio"
     peer = Peer(ros2_env["env"], {f"{ros2_env['prefix']}/other": "pose"})
     got = []
-    bus = _bus("station", timeout=5.0)   # the peer is found well before; PEER_GRACE (2 s) then ends the wait
+    bus = _bus("station", timeout=5.0)   # the peer is found well before; PEER_GRACE then ends the wait
     try:
         with caplog.at_level("WARNING", logger="flowears.blocks.ros.ros2"):
             bus.subscribe(topic, "audio", got.append)

@@ -75,6 +75,9 @@ def runs(short_wav: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     short_input = short_wav
     work = tmp_path_factory.mktemp("ros2_runs")
     env, _ = private_env()
+    # the reference, graphs/manyears.yaml on the same file, meanwhile (it needs nothing of ROS)
+    file_run = _flowears("run", str(ROOT / "graphs" / "manyears.yaml"), "-a", f"input={short_input}", "-o",
+                         str(work / "file"), env=env, cwd=work)
     peer = Peer(env, HEARD)
     station = _flowears("run", str(STATION), "-o", str(work / "station"), *STATION_SETS, env=env, cwd=work)
     try:
@@ -90,9 +93,10 @@ def runs(short_wav: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
         _finish(station, "the station graph")
     finally:
         station.kill()
+        if sys.exc_info()[0] is not None:
+            file_run.kill()
         received = peer.stop()
-    _finish(_flowears("run", str(ROOT / "graphs" / "manyears.yaml"), "-a", f"input={short_input}", "-o",
-                      str(work / "file"), env=env, cwd=work), "the file run")
+    _finish(file_run, "the file run")
     from flowears.blocks.ros.ros2_types import KIND_TYPES, ros_type_name
 
     store = typestore("ros2_humble")
