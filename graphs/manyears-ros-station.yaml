@@ -15,7 +15,7 @@ args:
   frame: {default: 1024, doc: STFT frame length in samples}
   potentials: {default: 4, doc: potential sources per frame (Q)}
   e_t: {default: 0.0015, doc: beamformer energy threshold of eq 6 (normalised energy scale; docs/blocks/localization.md)}
-  f_high: {default: 6000, doc: "highest frequency localized, Hz (clipped to Nyquist); boards a few cm across do better up to Nyquist"}
+  f_high: {default: 6000, doc: "highest frequency localized, Hz (clipped to Nyquist); arrays smaller than 0.55 m go higher (loc.f_high_aperture)"}
   source_distance: {default: 1.6, doc: "distance of the modelled talkers from the microphones' centroid, m, for localization and separation (null: plane waves)"}
   ros: {default: ros1, doc: "ros1 (ROS_MASTER_URI) or ros2 (ROS_DOMAIN_ID)"}
   topic: {default: audio, doc: audio topic to subscribe to}
@@ -32,7 +32,7 @@ blocks:
   noise:    {type: noise.Mcra}
   weight:   {type: noise.SnrWeight, alpha_d: 0.15}
   loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}", source_distance: "${source_distance}",
-             f_high: "${f_high}"}
+             f_high: "${f_high}", f_high_aperture: 3300, diffuse: true}
   track:    {type: track.Kalman, confirm_time: 0.1, delete_time: 0.35, delete_time_max: 0.5, new_min_separation: 25,
              slots: 12, still_motion: [0.5, 0.005], handover_separation: 25}   # or track.ParticleFilter
   sep:      {type: sep.Gss, source_distance: "${source_distance}"}

@@ -13,7 +13,7 @@ args:
   frame: {default: 1024, doc: STFT frame length in samples}
   potentials: {default: 4, doc: potential sources per frame (Q)}
   e_t: {default: 0.0015, doc: beamformer energy threshold of eq 6 (normalised energy scale; docs/blocks/localization.md)}
-  f_high: {default: 6000, doc: "highest frequency localized, Hz (clipped to Nyquist); boards a few cm across do better up to Nyquist"}
+  f_high: {default: 6000, doc: "highest frequency localized, Hz (clipped to Nyquist); arrays smaller than 0.55 m go higher (loc.f_high_aperture)"}
   source_distance: {default: 1.6, doc: "distance of the modelled talkers from the microphones' centroid, m, for localization and separation (null: plane waves)"}
 blocks:
   src:      {type: io.AudioInput, input: "${input}", array: "${array}", hop: "${hop}"}
@@ -29,8 +29,14 @@ blocks:
   # f_high 6000 Hz, where the finer lobes localize better on both arrays. Measured on the five scenes
   # (docs/manyears.md): hard median 1.16 -> 0.72 deg, static 0.23 -> 0.19, four sources 0.61 -> 0.28,
   # moving B 1.36 -> 0.93, moving A 1.30 -> 1.22; every floor kept.
+  # diffuse and f_high_aperture 3300 Hz m, chosen on the dev suite (all 100 scenes; docs/manyears.md, "Diffuse
+  # sound on the planar boards"): the diffuse field pulls a small planar board's talkers 10-20 deg towards its
+  # normal, and a board a few cm across needs the high bins for the lobe width the cube has at 6 kHz (the cube
+  # and the robot array keep 6 kHz; boards of 6-9 cm go to Nyquist). IDF1 0.33 -> 0.42, detection 0.41 -> 0.50,
+  # ghost tracks 5.6 -> 3.8 s a scene; the 3-D arrays' 23 scenes within 0.01 (diffuse alone). 20 kHz for every
+  # array scored the same on dev but cost the cube's four-source scene 0.12 detection.
   loc:      {type: loc.SrpPhat, count: "${potentials}", e_t: "${e_t}", source_distance: "${source_distance}",
-             f_high: "${f_high}"}
+             f_high: "${f_high}", f_high_aperture: 3300, diffuse: true}
   # The tracker's life-cycle times were chosen on the dev suite (suites/dev.yaml), on its scenes recorded with
   # the 3-D arrays (cube8, manyears_robot8: 23 scenes; on the small planar boards directions are 20-40 deg off
   # in elevation, which no tracker fixes, and there every score rewards showing nothing), by the identity F1

@@ -11,7 +11,7 @@ from flowears.params import Param
 from flowears.ports import In, Out, Potentials, Spectra, Weights
 
 from .checks import check_band, check_geometry, check_stream, own_array_size, stream_array
-from .groups import Band, Detection, SearchGrid
+from .groups import Band, Detection, DiffuseField, SearchGrid
 
 
 class Localizer(Block):
@@ -32,6 +32,7 @@ class Localizer(Block):
     band = Uses(Band)
     grid = Uses(SearchGrid)
     near_field = Uses(NearField)
+    diffuse_field = Uses(DiffuseField)
     speed_of_sound = Param(float, default=SPEED_OF_SOUND, gt=0, unit="m/s", doc="speed of sound")
 
     def derive(self, meta: StreamMeta) -> StreamMeta:

@@ -20,6 +20,16 @@ class Band(Group):
 
     f_low = Param(float, default=100.0, ge=0, unit="Hz", doc="lowest frequency used")
     f_high = Param(float, default=4000.0, gt=0, unit="Hz", doc="highest frequency used (clipped to Nyquist)")
+    f_high_aperture = Param(float, default=None, nullable=True, gt=0, unit="Hz m",
+                            doc="raise f_high to this over the array's aperture (its largest microphone distance), "
+                                "up to Nyquist, so that a small array gets the lobe width a larger one has at "
+                                "f_high; null: f_high for every array")
+
+    def top(self, aperture: float) -> float:
+        """The band's highest frequency for an array ``aperture`` metres across, Hz (before Nyquist's clip)."""
+        if self.f_high_aperture is None or aperture <= 0:
+            return self.f_high
+        return max(self.f_high, self.f_high_aperture / aperture)
 
     def check(self) -> list[tuple[str, str]]:
         if self.f_low >= self.f_high:
@@ -53,3 +63,13 @@ class Detection(Group):
                 doc="energy threshold of eq 6 on the normalised scale (ManyEars' 600 is 0.068; see the docs)")
     probabilities = Param(list[float], default=list(DEFAULT_PROBABILITIES), ge=0, le=1, tunable=True,
                           doc="eq 6 probabilities of q = 1, 2, 3...; later ones 0.01")
+
+
+class DiffuseField(Group):
+    """What a localizer does about diffuse sound: late reverberation and babble, coherent between close
+    microphones as a source at zero delay on every pair would be (``blocks/loc/diffuse.py``)."""
+
+    diffuse = Param(bool, default=False,
+                    doc="take the diffuse field's share out of the averaged pair statistics before the search "
+                        "(a small planar board's talkers are otherwise pulled towards its normal)")
+

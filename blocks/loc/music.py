@@ -29,12 +29,13 @@ import dataclasses
 import numpy as np
 
 from flowears.block import BlockError, RunContext
+from flowears.groups import Uses
 from flowears.params import Param
 from flowears.ports import In, Weights
 
 from .base import Localizer
 from .checks import array_for_run
-from .groups import Detection, SearchGrid
+from .groups import Detection, DiffuseField, SearchGrid
 from .planar import fold_to_side, planar_normal
 from .srp_phat import (
     SrpTables,
@@ -251,6 +252,9 @@ class Music(Localizer):
                                              "its bins (an eigendecomposition per sub-band and frame)")
     signals = Param(int, default=2, ge=1, doc="dimension of the signal subspace (sources expected at once; "
                                                "at most M - 1)")
+    diffuse_field = Uses(DiffuseField, ignored={
+        "diffuse": "MUSIC keeps diffuse sound out of its signal subspace (the noise subspace spans it; gevd and "
+                   "gsvd whiten by the noise's own covariance); the removal works on SRP-PHAT's pair cross-spectra"})
     smoothing = Param(float, default=0.03, gt=0, unit="s",
                       doc="time constant of the correlation matrices R (SrpPhat's average of the cross-spectra)")
     noise_window = Param(float, default=1.0, gt=0, unit="s",

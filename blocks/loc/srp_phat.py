@@ -208,7 +208,8 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, ba
     frame_length : int
         FFT size N (K = N // 2 + 1 bins).
     band : Band
-        ``f_low``, ``f_high`` in Hz (``f_high`` is clipped to the Nyquist frequency).
+        ``f_low``, ``f_high`` in Hz (``f_high`` is clipped to the Nyquist frequency, after
+        ``f_high_aperture`` raised it for a small array: :meth:`Band.top`).
     grid : SearchGrid
         Its ``level`` and ``coarse_level``: icosphere subdivisions of the fine and the coarse grid
         (``coarse_level >= level`` searches the fine grid exhaustively); ``oversample``: correlation lags
@@ -226,12 +227,14 @@ def make_tables(positions: np.ndarray, sample_rate: float, frame_length: int, ba
         deviations of the pair's delay on each side (ODAS's max filter): robust to a geometry known
         only that well, at the cost of sub-grid accuracy (the filter flattens each peak).  Default: off.
     """
-    f_low, f_high, oversample = band.f_low, band.f_high, grid.oversample
+    oversample = grid.oversample
     level, coarse_level, source_distance = grid.level, grid.coarse_level, near_field.source_distance
     pos = np.asarray(positions, dtype=np.float64)
     m = pos.shape[0]
     if m < 2:
         raise ValueError("SRP-PHAT needs at least 2 microphones")
+    aperture = float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1)))
+    f_low, f_high = band.f_low, band.top(aperture)
     bins = band_bins(sample_rate, frame_length, f_low, f_high)
     omega = 2 * np.pi * bins * sample_rate / frame_length
     f_top = float(bins[-1]) * sample_rate / frame_length
@@ -1191,7 +1194,6 @@ class SrpPhat(Localizer):
                        doc="passes re-estimating each of the first sources with the others removed (RELAX); "
                            "0: off. Removes the pull of a simultaneous talker (removal 'clean' only)")
     reestimate_sources = Param(int, default=2, ge=1, le=16, doc="how many of the first sources are re-estimated")
-    diffuse = Param(bool, default=False, doc="take the diffuse field's share out of the smoothed cross-spectra")
 
     def check_params(self) -> list[tuple[str, str]]:
         if self.removal == "projection" and self.smoothing:
@@ -1220,8 +1222,8 @@ class SrpPhat(Localizer):
         self._normal = planar_normal(arr.positions)  # planar arrays: report the listening side only
         alpha = float(np.exp(-1.0 / (meta.frame_rate * self.smoothing))) if self.smoothing else 0.0
         self._smoother = CrossSpectrumSmoother(self._tables.pairs.shape[0], self._tables.bins.size, alpha)
-        self._diffuse = (diffuse_coherence(self._tables.pair_vectors, self._tables.omega) if self.diffuse
-                         else None)
+        self._diffuse = (diffuse_coherence(self._tables.pair_vectors, self._tables.omega)
+                         if self.diffuse_field.diffuse else None)
 
     def process(self, spectra: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
         out = srp_phat(spectra, weights, self._tables, self.detection, self.grid, self._smoother, self.removal,

@@ -77,8 +77,10 @@ def test_a_walker_keeps_one_id_through_pauses(scene):
 
 def test_four_sources(scene):
     # ODAS: detection 0.68, 3.2 s to first detection; ManyEars C: 0.34. Measured 0.86, worst talker 0.75
-    # (0.91 and 0.85 with the life cycle tuned on this scene, before issue 13's dev-suite choice)
-    require(scene("four_sources"), detection_rate_min=0.83, worst_detection_rate_min=0.72,
+    # (0.91 and 0.85 with the life cycle tuned on this scene, before issue 13's dev-suite choice); 0.84 and
+    # 0.71 since the localizer removes the diffuse field's share (chosen on the dev suite, where it raised the
+    # planar boards' detection and left the 3-D arrays' within 0.01: docs/manyears.md)
+    require(scene("four_sources"), detection_rate_min=0.83, worst_detection_rate_min=0.7,
             worst_onset_latency_s_max=3.2, **NO_FALSE_TRACK)
 
 

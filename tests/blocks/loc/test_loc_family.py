@@ -9,16 +9,19 @@ from flowears.arrays import SPEED_OF_SOUND, MicArray
 from flowears.blocks.geometry import NearField, path_lengths
 from flowears.blocks.loc import Music, SrpPhat
 from flowears.blocks.loc import srp_phat as sp
-from flowears.blocks.loc.groups import Band, Detection, SearchGrid
+from flowears.blocks.loc.groups import Band, Detection, DiffuseField, SearchGrid
 
 LOCALIZERS = [SrpPhat, Music]
 
 
 def test_every_localizer_takes_the_same_groups():
-    want = {"detection": Detection, "band": Band, "grid": SearchGrid, "near_field": NearField}
+    want = {"detection": Detection, "band": Band, "grid": SearchGrid, "near_field": NearField,
+            "diffuse_field": DiffuseField}
     for cls in LOCALIZERS:
         assert {name: uses.group for name, uses in cls.groups.items()} == want, cls
-        assert not any(decl.ignored for decl in cls.params.values())
+    # SrpPhat uses every shared parameter; MUSIC accepts the diffuse removal and says why it has no use for it
+    assert not any(decl.ignored for decl in SrpPhat.params.values())
+    assert {n for n, decl in Music.params.items() if decl.ignored} == {"diffuse"}
 
 
 @pytest.mark.parametrize("cls", LOCALIZERS)
