@@ -337,7 +337,7 @@ class Scheduler:
                 keep_freed_memory()
                 # Fork the later stages before anything starts here: each process opens only its own files.
                 pinning = CorePinning(len(plan.blocks))
-                inbox, first = data_pipe()
+                inbox, first = data_pipe(enlarge=monitor is None)
                 for index in range(1, len(plan.blocks)):
                     stage = StageProcess(index, plan, inbox, self._stage_step, partial(self._start_block,
                                          report=progress), lambda b: self.g.blocks[b].stop(), self._taps, self.clock,

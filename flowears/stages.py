@@ -210,7 +210,7 @@ class StageProcess:
         self.outbox: Connection | None = None       # this stage's sending end, used in its process
         self.next_inbox: Connection | None = None   # the receiving end, for the next stage
         if not self.last:
-            self.next_inbox, self.outbox = data_pipe()
+            self.next_inbox, self.outbox = data_pipe(enlarge=not report_hops)
         self.results_recv, self.results_send = multiprocessing.Pipe(duplex=False)
         self.process = multiprocessing.get_context("fork").Process(
             target=self._main, name=f"flowears-stage-{index}", daemon=True)
@@ -396,14 +396,18 @@ F_SETPIPE_SZ = 1031          # fcntl command (linux/fcntl.h)
 PIPE_BYTES = 1 << 20         # the pipeline's pipes: 1 MiB (Linux's default most for a user), not 64 KiB
 
 
-def data_pipe() -> tuple[Connection, Connection]:
+def data_pipe(enlarge: bool = True) -> tuple[Connection, Connection]:
     """A one-way pipe ``(receiving end, sending end)`` for the batches between two stages.
 
-    Enlarged to ``PIPE_BYTES`` where the system allows (Linux): a batch of 64 frames of the ManyEars graph is
-    about 3 MB, which a 64 KiB pipe passes in 48 pieces, each a wake-up of the other process (measured: a
-    tenth of a CPU-second of system time on a 10 s recording).
+    For file runs (``enlarge``) it is enlarged to ``PIPE_BYTES`` where the system allows (Linux): a batch of 64
+    frames of the ManyEars graph is about 3 MB, which a 64 KiB pipe passes in 48 pieces, each a wake-up of the
+    other process (measured: a tenth of a CPU-second of system time on a 10 s recording).  A live run keeps the
+    default: its batches are one hop, and 1 MiB would hold dozens of hops of a stage that falls behind, audio
+    delayed instead of the source's overflow being seen and counted.
     """
     recv, snd = multiprocessing.Pipe(duplex=False)
+    if not enlarge:
+        return recv, snd
     try:
         import fcntl
 
