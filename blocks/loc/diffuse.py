@@ -20,8 +20,9 @@ integrals), which would call for a smaller ``Gamma``.  Speech is neither: measur
 of the six planar boards and the cube (67 scenes; smoothing 0.2 s, the band up to Nyquist; the share of
 talker frames with a potential within 10 degrees), the plain
 ``Gamma`` gives 0.524, ``Gamma`` through that shrinkage 0.499, the coherence mapped back
-through its inverse 0.491, and no removal 0.439.  The extra taken out also removes part of the pull of the
-floor's and ceiling's reflections, which fold onto the same side of a horizontal board.
+through its inverse 0.491, and no removal 0.439.  Presumably (not measured apart) the extra taken out also
+offsets part of the pull of the floor's and ceiling's reflections, which fold onto the same side of a
+horizontal board.
 """
 
 from __future__ import annotations

@@ -49,36 +49,28 @@ def direction(azimuth: float | np.ndarray, elevation: float | np.ndarray) -> np.
     return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1)
 
 
-def fold_to_listening_side(directions: np.ndarray, positions: np.ndarray | None) -> np.ndarray:
-    """Directions as a planar array reports them: reflected to the side its plane's normal points to.
+def listening_side(positions: np.ndarray | None) -> np.ndarray | None:
+    """The side a planar array reports directions on, as its plane's unit normal; ``None`` for a 3-D array.
 
     Microphones in one plane hear a source and its mirror image through the plane alike, so the
     localizers report every direction on one side (``flowears.blocks.loc.planar``).  Scoring a planar
     array against the unfolded truth would count a talker 10 degrees below a horizontal board as 20 degrees
-    off, an error no localizer on that board can avoid; scored against the folded truth, only what the
-    array can resolve counts.  3-D arrays (and a truth without microphone positions) are left as they are.
+    off, an error no localizer on that board can avoid; scored against the truth folded to this side (with
+    ``flowears.blocks.loc.planar.fold_to_side``, as the localizers fold), only what the array can resolve
+    counts.
 
     Parameters
     ----------
-    directions : numpy.ndarray
-        ``(..., 3)`` unit vectors in the array frame.
     positions : numpy.ndarray or None
-        ``(M, 3)`` microphone positions, metres.
+        ``(M, 3)`` microphone positions, metres; ``None`` (a truth without them): no folding.
 
     Returns
     -------
-    numpy.ndarray
-        ``(..., 3)`` a folded copy, or ``directions`` itself.
+    numpy.ndarray or None
+        ``(3,)`` the normal, oriented as the localizers orient it.
     """
     if positions is None or len(positions) < 3:
-        return directions
+        return None
     from flowears.blocks.loc.planar import planar_normal  # the localizers' own test and orientation
 
-    normal = planar_normal(np.asarray(positions, float))
-    if normal is None:
-        return directions
-    d = np.array(directions, float)
-    along = d @ normal
-    behind = along < 0
-    d[behind] -= 2 * along[behind, None] * normal
-    return d
+    return planar_normal(np.asarray(positions, float))

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from flowears.evaluate.geometry import fold_to_listening_side
+from flowears.evaluate.geometry import listening_side
 
 
 class EvalError(ValueError):
@@ -29,7 +29,7 @@ class SourceTruth:
         The scene's name for the source.
     direction : numpy.ndarray
         ``(K, 3)`` float64 unit vectors in the array frame (x forward, y left, z up); for a planar array,
-        on the side the localizers report (:func:`~flowears.evaluate.geometry.fold_to_listening_side`).
+        on the side the localizers report (:func:`~flowears.evaluate.geometry.listening_side`).
     active : numpy.ndarray
         ``(K,)`` bool, the source is emitting (speech activity).
     distance : numpy.ndarray or None
@@ -322,7 +322,7 @@ def load_truth(truth: str | Path | dict, base: str | Path | None = None) -> Trut
         raise EvalError(f"{where}: a ground truth needs a 'sources' list (see docs/evaluate.md)")
     period = float(data.get("frame_period", 0.01))
     array = data.get("array")
-    positions = array.get("positions") if isinstance(array, dict) else None
+    normal = listening_side(array.get("positions") if isinstance(array, dict) else None)
     sources: list[SourceTruth] = []
     k_len = None
     for i, s in enumerate(data["sources"]):
@@ -351,7 +351,12 @@ def load_truth(truth: str | Path | dict, base: str | Path | None = None) -> Trut
         files = {k: p for k in ("dry", "reverberant", "direct") if (p := _resolve(base_dir, s.get(k)))}
         text = s.get("text")
         text = text if isinstance(text, str) else None
-        sources.append(SourceTruth(name, fold_to_listening_side(_unit(d), positions), active, dist, text, files))
+        d = _unit(d)
+        if normal is not None:   # a planar array: the truth on the side its localizers report
+            from flowears.blocks.loc.planar import fold_to_side
+
+            d = fold_to_side(d, normal)
+        sources.append(SourceTruth(name, d, active, dist, text, files))
     k_len = k_len or 0
     if sources and "t" in data["sources"][0]:
         t = np.asarray(data["sources"][0]["t"], float)

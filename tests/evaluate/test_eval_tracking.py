@@ -218,3 +218,17 @@ def test_close_tracks_at_a_crossing_do_not_flip_every_frame(tmp_path):
     m = run(tmp_path, _crossing_scene(), tracks)
     assert m["sources"]["s1"]["id_switches"] == 1 and m["sources"]["s2"]["id_switches"] == 1
     assert m["crossings"][0]["swapped"] is True
+
+
+def test_a_planar_array_is_scored_on_the_side_its_localizers_report(tmp_path):
+    # a horizontal board hears a talker 15 deg below it as one 15 deg above, and reports it above: scored against
+    # the folded truth that is a match; a 3-D array's truth stays as it is, so there it is 30 deg off
+    below = [{"name": "s1", "azimuth": 30.0, "elevation": -15.0}]
+    above = [{"id": 1, "azimuth": 30.0, "elevation": 15.0}]
+    board = {"positions": [[0.03, 0.0, 0.0], [0.0, 0.03, 0.0], [-0.03, 0.0, 0.0], [0.0, -0.03, 0.0]]}
+    cube = {"positions": [[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)]}
+    for array, detected in ((board, 1.0), (cube, 0.0)):
+        truth = write_truth(tmp_path / str(detected) / "sim", 2.0, below, array=array)
+        write_tracks(tmp_path / str(detected) / "run", frame_times(2.0), above)
+        m = evaluate(tmp_path / str(detected) / "run", truth, audio=False)
+        assert m["summary"]["detection_rate"] == detected
