@@ -50,11 +50,8 @@ static void combine(int64_t n, const double *xm, const double *Pm, const double 
     }
 }
 
-/* c = mu Pi; the models' states mixed, each predicted with its own motion model; then combined.
- * As in the numpy code, the mixed and the predicted states are put back on the sphere only for a bank of one
- * track: there ``_project(x0.reshape(-1, 6))`` acts on einsum's output, which for two tracks or more is laid
- * out track-major, so that the reshape is a copy and the projection is lost (the combined estimate is always
- * projected).  The tracker's results depend on it, so the kernel keeps it (docs/manyears.md, issue 14). */
+/* c = mu Pi; the models' states mixed (and put back on the sphere), each predicted with its own motion model
+ * (and put back on the sphere); then combined. */
 int flowears_kalman_imm_predict(int64_t n, double *xm, double *Pm, double *mu, const double *F2, const double *Q2,
                                 const double *Pi, double *x, double *P)
 {
@@ -68,7 +65,7 @@ int flowears_kalman_imm_predict(int64_t n, double *xm, double *Pm, double *mu, c
         const double *xi[2] = {xm + 6 * t, xm + 6 * (n + t)}, *pi[2] = {Pm + 36 * t, Pm + 36 * (n + t)};
         for (int j = 0; j < 2; j++) {
             for (int k = 0; k < 6; k++) x0[j][k] = w[0][j] * xi[0][k] + w[1][j] * xi[1][k];
-            if (n == 1) project(x0[j]);   /* as numpy's: see below */
+            project(x0[j]);
             double d[2][6];
             for (int i = 0; i < 2; i++)
                 for (int k = 0; k < 6; k++) d[i][k] = xi[i][k] - x0[j][k];
@@ -98,7 +95,7 @@ int flowears_kalman_imm_predict(int64_t n, double *xm, double *Pm, double *mu, c
                     for (int e = 0; e < 6; e++) s += fp[6 * a + e] * f[6 * b + e];
                     po[6 * a + b] = s + q[6 * a + b];
                 }
-            if (n == 1) project(xo);
+            project(xo);
         }
         mu[2 * t] = c[0];
         mu[2 * t + 1] = c[1];

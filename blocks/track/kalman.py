@@ -200,14 +200,16 @@ class KalmanBank:
         c = self.mu @ self.Pi                                      # (n, 2) predicted model probabilities
         w = self.mu[:, :, None] * self.Pi[None, :, :] / np.maximum(c, 1e-300)[:, None, :]   # (n, i, j)
         x0 = _einsum("nij,ink->jnk", w, self.xm)                   # (2, n, 6) mixed initial states
-        self._project(x0.reshape(-1, 6))                           # a view: both models at once
+        for j in range(2):   # per model: einsum's output is laid out track-major, so a reshape would copy
+            self._project(x0[j])
         d = self.xm[:, None] - x0[None]                            # (i, j, n, 6)
         p0 = _einsum("nij,inab->jnab", w, self.Pm)
         p0 += _einsum("nij,ijna,ijnb->jnab", w, d, d)
         xp = _einsum("jab,jnb->jna", self.F2, x0)
         pp = self.F2[:, None] @ p0 @ self.F2.transpose(0, 2, 1)[:, None]
         pp += self.Q2[:, None]
-        self._project(xp.reshape(-1, 6))
+        for j in range(2):
+            self._project(xp[j])
         self.xm, self.Pm, self.mu = xp, pp, c
         self._combine()
 
