@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import hashlib
 import io
+import json
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -29,15 +31,42 @@ class SpeechError(RuntimeError):
 
 @lru_cache(maxsize=1)
 def espeak_version() -> str | None:
-    """espeak-ng's version line, or None when it is not installed."""
+    """espeak-ng's version line, or None when it is not installed.
+
+    Asked of ``espeak-ng --version`` once per installed binary: the answer is kept in the cache folder
+    (``espeak-version.json``) with the binary's path, size and modification time, since starting espeak-ng
+    costs about 0.09 CPU-s, a quarter of a ``flowears check`` on the demo input, whose digest includes it.
+    """
     exe = shutil.which("espeak-ng")
     if exe is None:
         return None
     try:
+        st = os.stat(exe)
+    except OSError:
+        return None
+    key = {"exe": exe, "size": st.st_size, "mtime_ns": st.st_mtime_ns}
+    from flowears.sim import cache_dir  # not at import: flowears.sim imports this module
+
+    record = cache_dir() / "espeak-version.json"
+    try:
+        kept = json.loads(record.read_text())
+        if isinstance(kept, dict) and all(kept.get(k) == v for k, v in key.items()) and kept.get("version"):
+            return str(kept["version"])
+    except (OSError, ValueError):
+        pass
+    try:
         out = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=20)
     except (OSError, subprocess.TimeoutExpired):
         return None
-    return out.stdout.strip().split(" Data at")[0] or "espeak-ng"
+    version = out.stdout.strip().split(" Data at")[0] or "espeak-ng"
+    try:   # written whole or not at all (two processes may race: both write the same answer)
+        record.parent.mkdir(parents=True, exist_ok=True)
+        tmp = record.with_name(f".{record.name}.{os.getpid()}")
+        tmp.write_text(json.dumps({**key, "version": version}))
+        os.replace(tmp, record)
+    except OSError:
+        pass
+    return version
 
 
 def engine_for(requested: str) -> str:
