@@ -52,11 +52,28 @@ def _icosahedron() -> tuple[np.ndarray, np.ndarray]:
     return v / np.linalg.norm(v, axis=1, keepdims=True), f
 
 
+def _unique_rows(pairs: np.ndarray, n: int, inverse: bool = False):
+    """``np.unique(pairs, axis=0)`` (and its inverse) for ``(E, 2)`` indices below ``n``, sorted the same way.
+
+    As one integer key per row: several times quicker than numpy's row-wise unique, the grid being built at
+    every run's start.
+    """
+    keys, inv = np.unique(pairs[:, 0] * n + pairs[:, 1], return_inverse=True)
+    rows = np.stack([keys // n, keys % n], axis=1)
+    return (rows, inv.reshape(-1)) if inverse else rows
+
+
+def _sorted_unique(x: np.ndarray) -> np.ndarray:
+    """``np.unique`` of a 1-D integer array, without numpy's check for masked arrays (which imports numpy.ma)."""
+    x = np.sort(x)
+    return x[np.concatenate([[True], x[1:] != x[:-1]])] if x.size else x
+
+
 def _subdivide(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split every triangle in four; the new points are edge midpoints pushed onto the sphere."""
     edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     edges.sort(axis=1)
-    uniq, inverse = np.unique(edges, axis=0, return_inverse=True)
+    uniq, inverse = _unique_rows(edges, v.shape[0], inverse=True)
     mid = v[uniq[:, 0]] + v[uniq[:, 1]]
     mid /= np.linalg.norm(mid, axis=1, keepdims=True)
     n_f = f.shape[0]
@@ -88,7 +105,7 @@ def icosphere(level: int = 4) -> SphereGrid:
     for _ in range(level):
         v, f = _subdivide(v, f)
     edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    edges = _unique_rows(np.sort(edges, axis=1), v.shape[0])
     both = np.concatenate([edges, edges[:, ::-1]])
     order = np.lexsort((both[:, 1], both[:, 0]))
     both = both[order]
@@ -154,7 +171,7 @@ def hierarchy(fine_level: int = 4, coarse_level: int = 2) -> Hierarchy:
     for c in range(coarse.size):
         own = np.flatnonzero(parent == c)
         members.append(own)
-        cover.append(np.unique(np.concatenate([own, fine.neighbours[own].ravel()])))
+        cover.append(_sorted_unique(np.concatenate([own, fine.neighbours[own].ravel()])))
     return Hierarchy(coarse, fine, parent, _padded(members), _padded(cover))
 
 

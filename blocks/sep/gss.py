@@ -344,18 +344,25 @@ def compiled_form() -> int | None:
     lib = native.library()
     if lib is None:
         return None
-    rng = np.random.default_rng(14)
     n, m, k = 2, 3, 19
     gss = object.__new__(GeometricSourceSeparation)
     gss.s, gss.m, gss.k, gss.mu, gss.j1_weight, gss.regularization, gss._work = n, m, k, 0.05, 1.0, 0.25, {}
+    drawn = [0]
+
+    def uniform(*shape: int) -> np.ndarray:
+        # irregular values in [0, 1) without numpy.random (whose import costs a run's start-up 8 ms)
+        count = int(np.prod(shape))
+        i = np.arange(drawn[0], drawn[0] + count, dtype=np.float64)
+        drawn[0] += count
+        return (np.sin(i * 12.9898 + 1.0) * 43758.5453 % 1.0).reshape(shape)
 
     def c64(*shape: int) -> np.ndarray:
-        return (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)).astype(np.complex64)
+        return ((2 * uniform(*shape) - 1) + 1j * (2 * uniform(*shape) - 1)).astype(np.complex64)
 
     w, v = c64(n, m, k), c64(n + 1, m, k)
     v[0, :, :2] = 0
     vc = np.conj(v)
-    power = rng.random(k).astype(np.float32)
+    power = uniform(k).astype(np.float32)
     power[:3] = 0
     w_ref, y_ref = w.copy(), np.empty((n, k), np.complex64)
     gss._adapt_numpy(w_ref, v, vc, power, y_ref)

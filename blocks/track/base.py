@@ -26,6 +26,9 @@ class TrackerBlock(Block):
     potentials = In(Potentials("Q"), doc="potential sources: x, y, z (unit), energy, probability (eq 6)")
     tracks = Out(Tracks("S"), doc="tracked sources: id (-1 empty), x, y, z (unit), activity P(A|O)")
 
+    #: whether the filters draw random numbers (``make_bank`` then gets a generator)
+    random = True
+
     lifecycle = Uses(Lifecycle)
     hypotheses = Uses(Hypotheses)
     observability = Uses(Observability)
@@ -42,8 +45,8 @@ class TrackerBlock(Block):
         self.interval(meta)
         return meta
 
-    def make_bank(self, dt: float, rng: np.random.Generator) -> Any:
-        """The per-source filter bank (implemented by each tracking block)."""
+    def make_bank(self, dt: float, rng: np.random.Generator | None) -> Any:
+        """The per-source filter bank (implemented by each tracking block); ``rng`` is None unless ``random``."""
         raise NotImplementedError
 
     def interval(self, meta: StreamMeta) -> float:
@@ -58,7 +61,9 @@ class TrackerBlock(Block):
 
     def start(self, ctx: RunContext) -> None:
         dt = self.interval(ctx.meta)
-        rng = ctx.rng() if self.seed is None else np.random.default_rng(self.seed)
+        rng = None
+        if self.random:   # numpy.random is imported only by a tracker that draws (8 ms of a run's start)
+            rng = ctx.rng() if self.seed is None else np.random.default_rng(self.seed)
         slots = int(ctx.sizes.get("S", self.lifecycle.slots))
         self._core = TrackerCore(self.make_bank(dt, rng), dt, **self._core_groups(slots))
 

@@ -421,6 +421,8 @@ class Kalman(TrackerBlock):
     """Track potential sources with one 6-state Kalman filter per source (as ODAS; same ports as
     ``track.ParticleFilter`` and the same log-domain assignment, creation and deletion)."""
 
+    random = False
+
     @property
     def cost(self) -> float:
         """Relative CPU per frame (flowears.stages): the two-model (IMM) mode costs about three times one model."""
@@ -432,7 +434,7 @@ class Kalman(TrackerBlock):
                              doc="weight of a matched observation's density (eq 31's narrow-term mass)")
     motion_model = Uses(Motion)
 
-    def make_bank(self, dt: float, rng: np.random.Generator) -> KalmanBank:
+    def make_bank(self, dt: float, rng: np.random.Generator | None) -> KalmanBank:
         model = self.motion_model
         alpha, beta = model.motion
         still = None if model.still_motion is None else tuple(model.still_motion)
