@@ -136,6 +136,7 @@ class KalmanBank:
         self._r2_eye = self.r2 * np.eye(3)
         self.log_mass = math.log(observation_mass)
         self.P0 = np.diag([spawn_spread ** 2] * 3 + [beta ** 2] * 3)
+        self._spawn_eye = spawn_spread ** 2 * np.eye(3)
         self.x = np.zeros((0, 6))
         self.P = np.zeros((0, 6, 6))
         self.imm = still is not None
@@ -373,15 +374,18 @@ class KalmanBank:
         return {name: getattr(one, name) for name in snapshot}
 
     def log_density(self, snapshot: dict[str, np.ndarray], obs: np.ndarray) -> tuple[np.ndarray, float]:
-        """Log density per steradian of an observation of a :meth:`snapshot`'s source.
+        """Log density per steradian of a new track's first observation of a :meth:`snapshot`'s source.
 
         Returns ``(Q,)`` at the unit vectors ``obs`` ``(Q, 3)`` and the density's peak (its value at the
-        estimate): the predicted position's Gaussian with the observation noise added.
+        estimate): the predicted position's Gaussian with the scatter of a first observation added, the
+        ``spawn_spread`` a new track starts with (a talker heard again after a pause is first heard as
+        roughly as a new one, not within the steady observation noise).
         """
         one = self._alone(snapshot, copy_arrays=False)      # read only
-        at_obs = one.log_likelihood(obs)[0] - self.log_mass
+        cov = one.P[:, :3, :3] + self._spawn_eye
+        at_obs = _log_density(one.x[:, :3], cov, obs)[0]
         basis = _tangent_basis(one.x[:, :3])[0]
-        s = basis @ (one.P[0, :3, :3] + self._r2_eye) @ basis.T
+        s = basis @ cov[0] @ basis.T
         return at_obs, -LOG_2PI - 0.5 * math.log(float(np.linalg.det(s)))
 
     def states(self) -> tuple[np.ndarray, np.ndarray]:

@@ -60,9 +60,6 @@ def _normalise(pos: np.ndarray, vel: np.ndarray, scratch: np.ndarray | None = No
 
 
 NOISE_POOL = 1 << 18
-#: Observation noise (about radians) of the particle filter's predicted density for revival: eq 31's
-#: narrow terms are about this wide.
-OBSERVATION_STD = math.radians(2.0)
 
 
 def _basis_at(u: np.ndarray) -> np.ndarray:
@@ -295,16 +292,16 @@ class ParticleBank:
 
     def log_density(self, snapshot: tuple[np.ndarray, np.ndarray, np.ndarray],
                     obs: np.ndarray) -> tuple[np.ndarray, float]:
-        """Log density per steradian of an observation of a :meth:`snapshot`'s source, ``(Q,)`` at ``obs``
-        ``(Q, 3)``, and its peak: the particle cloud's Gaussian fit in the tangent plane at its estimate,
-        with an observation noise of :data:`OBSERVATION_STD`."""
+        """Log density per steradian of a new track's first observation of a :meth:`snapshot`'s source,
+        ``(Q,)`` at ``obs`` ``(Q, 3)``, and its peak: the particle cloud's Gaussian fit in the tangent plane at
+        its estimate, with the scatter of a first observation (``spawn_spread``, as a new track's cloud)."""
         X, w, est = snapshot
         u = est[0] / np.linalg.norm(est[0])
         basis = _basis_at(u)                                       # (2, 3)
         pts = basis @ X[0:3, 0]                                     # (2, F) tangent coordinates
         mean = pts @ w[0]
         d = pts - mean[:, None]
-        cov = (d * w[0]) @ d.T + OBSERVATION_STD ** 2 * np.eye(2)
+        cov = (d * w[0]) @ d.T + self.spawn_spread ** 2 * np.eye(2)
         proj = obs @ basis.T                                       # (Q, 2)
         theta = np.arccos(np.clip(obs @ u, -1.0, 1.0))
         norm = np.maximum(np.linalg.norm(proj, axis=1), 1e-300)

@@ -96,11 +96,13 @@ def test_hard_scene_reverberant_and_noisy(scene):
     # RT60 1 s, 0 dB SNR. ManyEars C: detection 0.68, median error 0.8 deg (over the frames it detected),
     # 3.3 s to first detection; ODAS tracked nothing. The median moves by +-0.2 deg with the simulation (bit-level
     # differences between machines, 1.15 deg on seed 1), so beating ManyEars C's 0.8 deg cannot be asserted on
-    # one simulation; 1 deg is the floor that holds. Detection: 0.75 on the scene's seed and 0.69 on seed 1 with
-    # the dev suite's life cycle (issue 13), 0.88 and 0.90 with the one tuned on these scenes; ManyEars C's 0.68
-    # is still beaten, by less.
+    # one simulation. Detection: 0.75 on the scene's seed and 0.69 on seed 1 with the dev suite's life cycle
+    # (issue 13), 0.88 and 0.90 with the one tuned on these scenes; ManyEars C's 0.68 is still beaten. Since
+    # revival compares a deleted track with a first observation's scatter (spawn_spread, not the steady
+    # observation noise), the talkers are re-found after their pauses: detection 0.75 -> 0.83 on the scene's
+    # seed, and the median over those extra frames (just after each pause) 1.07 deg; 1.1 deg is the floor.
     require(scene("hard"), detection_rate_min=0.7, worst_detection_rate_min=0.62,
-            worst_onset_latency_s_max=1.0, loc_error_median_deg_max=1.0, **NO_FALSE_TRACK)
+            worst_onset_latency_s_max=1.0, loc_error_median_deg_max=1.1, **NO_FALSE_TRACK)
 
 
 @pytest.mark.parametrize("seed", [None, 1])
