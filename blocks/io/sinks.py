@@ -22,6 +22,9 @@ SUBTYPES = ("FLOAT", "PCM_16", "PCM_24", "PCM_32")
 SFC_SET_ADD_PEAK_CHUNK = 0x1050   # libsndfile commands (sndfile.h)
 SFC_UPDATE_HEADER_NOW = 0x1060
 HEADER_EVERY = 1.0     # seconds of audio between header updates: a killed run loses at most this much
+SKIP_FRAMES = 1 << 16  # silences this long or longer are holes in the file, not written zeros (GrowingWav.skip)
+IDLE_CLOSE = 60.0      # seconds of audio after which a per-source file whose id is gone is closed (reopened
+                       # if the id comes back): a long live run has hundreds of ids, a process 1024 files
 FSYNC_EVERY = 10.0     # seconds of audio between writes to the disk itself (power loss)
 
 
@@ -45,15 +48,22 @@ class GrowingWav:
         libsndfile sample format (``"FLOAT"``, ``"PCM_16"``...).
     """
 
-    def __init__(self, path: Path, rate: float, channels: int, subtype: str) -> None:
+    def __init__(self, path: Path, rate: float, channels: int, subtype: str, append: bool = False) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         try:
-            self.file = sf.SoundFile(str(path), "w", samplerate=int(round(rate)), channels=channels,
-                                     subtype=subtype, format="WAV")
+            if append:   # a file this class wrote and closed: go on at its end
+                self.file = sf.SoundFile(str(path), "r+")
+                self.file.seek(0, sf.SEEK_END)
+            else:
+                self.file = sf.SoundFile(str(path), "w", samplerate=int(round(rate)), channels=channels,
+                                         subtype=subtype, format="WAV")
         except (sf.LibsndfileError, RuntimeError, OSError) as exc:
             raise BlockError(f"cannot write {path}: {exc}") from None
-        _no_peak_chunk(self.file)
+        if not append:
+            _no_peak_chunk(self.file)
         self.path = path
+        self.channels = channels
+        self.frames = self.file.frames if append else 0     # frames written or held
         self._header_every = max(1, int(rate * HEADER_EVERY))
         self._fsync_every = max(1, int(rate * FSYNC_EVERY))
         self._since_header = self._since_fsync = 0
@@ -68,8 +78,27 @@ class GrowingWav:
         """
         self._held.append(np.array(samples))
         self._since_header += len(samples)
+        self.frames += len(samples)
         if self._since_header >= self._header_every:
             self.sync()
+
+    def skip(self, n: int) -> None:
+        """Append ``n`` frames of silence.
+
+        Long runs are not written: the file position moves past them and one zero frame ends them, which
+        leaves a hole in the file on filesystems that have them (ext4, tmpfs, XFS...): the gap reads as zeros
+        and takes no disk space.  A per-source file of a long live run is mostly such gaps.
+        """
+        if n <= 0:
+            return
+        if n < SKIP_FRAMES:
+            self.write(np.zeros((n, self.channels) if self.channels > 1 else n, np.float32))
+            return
+        self._write_held()
+        self.file.seek(self.frames + n - 1)
+        self.frames += n - 1
+        self.write(np.zeros((1, self.channels) if self.channels > 1 else 1, np.float32))
+        self.sync()
 
     def _write_held(self) -> None:
         if self._held:
@@ -147,7 +176,10 @@ class SourceWavs(Block):
 
     A file starts when its id first appears and is zero where that source is
     not tracked, so every file lines up with the input timeline.  Headers are brought up
-    to date every second of audio, so a killed run leaves every file readable.
+    to date every second of audio, so a killed run leaves every file readable.  The zeros of a long
+    absence are a hole in the file (no disk space, where the filesystem has them), and the file of an id
+    gone for a minute of audio is closed, and reopened if the id comes back: a live run of hours makes
+    hundreds of ids without filling the disk or running out of file handles.
     """
 
     cost = 0.3  # relative CPU per frame, for flowears.stages
@@ -163,24 +195,34 @@ class SourceWavs(Block):
         self._rate = ctx.inputs["audio"].sample_rate
         self._align = Aligner(ctx.inputs["audio"].delay, ctx.clock)
         self._files: dict[int, GrowingWav] = {}
-        self._written: dict[int, int] = {}
+        self._written: dict[int, int] = {}     # every id's samples so far, its file open or closed
+        self._idle = max(1, int(round(self._rate * IDLE_CLOSE)))
         self._end = 0
+
+    def _path(self, sid: int) -> Path:
+        return self._dir / f"source_{sid}.wav"
 
     def _file(self, sid: int, start: int) -> GrowingWav:
         f = self._files.get(sid)
         if f is None:
-            f = GrowingWav(self._dir / f"source_{sid}.wav", self._rate, 1, self.subtype)
-            self._files[sid], self._written[sid] = f, 0
+            if sid in self._written:           # closed while the id was away: go on where it ended
+                f = GrowingWav(self._path(sid), self._rate, 1, self.subtype, append=True)
+                self._files[sid] = f
+            else:
+                f = GrowingWav(self._path(sid), self._rate, 1, self.subtype)
+                self._files[sid], self._written[sid] = f, 0
             self._pad(sid, start)
         return f
 
     def _pad(self, sid: int, upto: int) -> None:
         gap = upto - self._written[sid]
-        while gap > 0:
-            n = min(gap, 1 << 16)
-            self._files[sid].write(np.zeros(n, np.float32))
-            self._written[sid] += n
-            gap -= n
+        if gap > 0:
+            self._files[sid].skip(gap)
+            self._written[sid] += gap
+
+    def _close_idle(self) -> None:
+        for sid in [s for s, n in self._written.items() if s in self._files and self._end - n > self._idle]:
+            self._files.pop(sid).close()
 
     def process(self, audio: np.ndarray, tracks: np.ndarray) -> dict:
         t, s, h = audio.shape
@@ -214,12 +256,16 @@ class SourceWavs(Block):
             f.write(_prepare(part[slot, i0:i1], self.subtype))
             self._written[sid] += i1 - i0
         self._end = start + length
+        self._close_idle()
         return {}
 
     def stop(self) -> None:
-        for sid, f in getattr(self, "_files", {}).items():
+        files = getattr(self, "_files", {})
+        for sid in getattr(self, "_written", {}):
+            if sid not in files:               # closed while away: reopened to be padded to the end
+                files[sid] = GrowingWav(self._path(sid), self._rate, 1, self.subtype, append=True)
             self._pad(sid, self._end)
-            f.close()
+            files.pop(sid).close()
         self._files = {}
 
 

@@ -113,3 +113,70 @@ def test_jsonl_tracks_lines(tmp_path):
     src = lines[1]["sources"][0]
     assert lines[1]["t"] == round(512 / 48000, 6)
     assert src["id"] == 4 and src["azimuth"] == 90.0 and src["elevation"] == 0.0 and src["activity"] == 0.75
+
+
+def _holes_supported(folder: Path) -> bool:
+    probe = folder / "probe.bin"
+    with probe.open("wb") as f:
+        f.seek(1 << 22)
+        f.write(b"\0")
+    return probe.stat().st_blocks * 512 < 1 << 20
+
+
+def test_source_wavs_a_long_absence_is_a_hole_in_the_file(tmp_path):
+    # a live run of hours: an id heard at the start and again much later; the zeros between read back as
+    # zeros, and (where the filesystem has holes) take no disk space
+    clock = Clock()
+    hop = 1024
+    meta = StreamMeta(sample_rate=8000.0, hop=hop, delay=0)
+    sink = SourceWavs(dir="sep")
+    sink.start(_ctx("sep", meta, {"S": 1, "H": hop}, tmp_path, clock))
+    frames = 300                                   # 307200 samples, more than 4 x SKIP_FRAMES
+    tracks = np.full((frames, 1, 5), -1.0)
+    tracks[:2, 0, 0] = 4
+    tracks[-2:, 0, 0] = 4
+    audio = np.full((frames, 1, hop), 0.5, np.float32)
+    clock.input_samples = frames * hop
+    clock.finished_input = True
+    sink.process(audio=audio, tracks=tracks)
+    sink.stop()
+    path = tmp_path / "sep" / "source_4.wav"
+    a, _ = sf.read(path, dtype="float32")
+    expected = np.zeros(frames * hop, np.float32)
+    expected[:2 * hop] = expected[-2 * hop:] = 0.5
+    np.testing.assert_array_equal(a, expected)
+    if _holes_supported(tmp_path):
+        assert path.stat().st_blocks * 512 < 0.2 * path.stat().st_size
+
+
+def test_source_wavs_an_id_gone_long_is_closed_and_reopened_when_it_comes_back(tmp_path, monkeypatch):
+    from flowears.blocks.io import sinks
+
+    monkeypatch.setattr(sinks, "IDLE_CLOSE", 0.001)   # 8 samples at 8 kHz
+    clock = Clock()
+    meta = StreamMeta(sample_rate=8000.0, hop=2, delay=0)
+    sink = SourceWavs(dir="sep")
+    sink.start(_ctx("sep", meta, {"S": 1, "H": 2}, tmp_path, clock))
+    audio = np.arange(2 * 20, dtype=np.float32).reshape(20, 1, 2) / 100
+    tracks = np.full((20, 1, 5), -1.0)
+    tracks[0:2, 0, 0] = 6      # id 6 at frames 0-1, away 12 frames (24 samples > 8), back at 14-15
+    tracks[14:16, 0, 0] = 6
+    tracks[5:7, 0, 0] = 8      # id 8 at frames 5-6 only
+    clock.input_samples = 40
+    sink.process(audio=audio[:10], tracks=tracks[:10])
+    assert 6 not in sink._files and 8 in sink._files          # 6 gone 16 samples, 8 only 6
+    sink.process(audio=audio[10:15], tracks=tracks[10:15])
+    assert 6 in sink._files and 8 not in sink._files          # 6 is back in its file
+    clock.finished_input = True
+    sink.process(audio=audio[15:], tracks=tracks[15:])
+    sink.stop()
+    assert sorted(p.name for p in (tmp_path / "sep").iterdir()) == ["source_6.wav", "source_8.wav"]
+    a, _ = sf.read(tmp_path / "sep" / "source_6.wav", dtype="float32")
+    b, _ = sf.read(tmp_path / "sep" / "source_8.wav", dtype="float32")
+    flat = audio.reshape(-1)
+    want_a = np.zeros(40, np.float32)
+    want_a[0:4], want_a[28:32] = flat[0:4], flat[28:32]
+    want_b = np.zeros(40, np.float32)
+    want_b[10:14] = flat[10:14]
+    np.testing.assert_array_equal(a, want_a)
+    np.testing.assert_array_equal(b, want_b)
