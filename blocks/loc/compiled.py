@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from flowears.blocks.native import address as _addr
 from flowears.blocks.native import check as _check
 from flowears.blocks.native import library
 
@@ -70,8 +71,8 @@ def refine(r: np.ndarray, u: np.ndarray, tables: Any, steps: int = 3) -> tuple[n
     if t == 0:
         return out_u, out_e
     near, cols, pairs, positions, centre, scalars = _static(tables)
-    _check(lib.flowears_refine(r.ctypes.data, t, p, lags, u.ctypes.data, near, cols, pairs, positions, tables.mics,
-                               centre, scalars, int(steps), out_u.ctypes.data, out_e.ctypes.data))
+    _check(lib.flowears_refine(_addr(r), t, p, lags, _addr(u), near, cols, pairs, positions, tables.mics,
+                               centre, scalars, int(steps), _addr(out_u), _addr(out_e)))
     return out_u, out_e
 
 
@@ -86,8 +87,8 @@ def coarse_bounds(r: np.ndarray, tables: Any) -> np.ndarray | None:
     cells = tables.grid.coarse.size
     bound = np.empty((t, cells), dtype=np.float32)
     if t:
-        _check(lib.flowears_coarse_bounds(r.ctypes.data, t, p, lags, tables.levels, a, b,
-                                          tables.coarse_windows[0].size, which, cells, bound.ctypes.data))
+        _check(lib.flowears_coarse_bounds(_addr(r), t, p, lags, tables.levels, a, b,
+                                          tables.coarse_windows[0].size, which, cells, _addr(bound)))
     return bound
 
 
@@ -107,9 +108,9 @@ def fine_search(r: np.ndarray, tables: Any, bound: np.ndarray, order: np.ndarray
     index, frac, members = _search_static(tables)[:3]
     out = np.empty(t, dtype=np.int64)
     if t:
-        _check(lib.flowears_fine_search(r.ctypes.data, t, p, lags, bound.ctypes.data, bound.shape[1],
-                                        order.ctypes.data, order.shape[1], int(candidates), index, frac, members,
-                                        tables.grid.members.shape[1], out.ctypes.data))
+        _check(lib.flowears_fine_search(_addr(r), t, p, lags, _addr(bound), bound.shape[1],
+                                        _addr(order), order.shape[1], int(candidates), index, frac, members,
+                                        tables.grid.members.shape[1], _addr(out)))
     return out
 
 
@@ -133,8 +134,8 @@ def clean(cross: np.ndarray, cm: np.ndarray, sm: np.ndarray, weight_mean: tuple[
     energy = np.ascontiguousarray(energy, dtype=np.float32)
     if t:
         pairs = _static(tables)[2]
-        _check(lib.flowears_clean(cross[0].ctypes.data, cross[1].ctypes.data, cm.ctypes.data, sm.ctypes.data,
-                                  mean_mag.ctypes.data, total.ctypes.data, energy.ctypes.data, pairs, p, t, kb,
+        _check(lib.flowears_clean(_addr(cross[0]), _addr(cross[1]), _addr(cm), _addr(sm),
+                                  _addr(mean_mag), _addr(total), _addr(energy), pairs, p, t, kb,
                                   eps))
     return True
 
@@ -148,7 +149,7 @@ def _search_static(tables: Any) -> tuple:
         arrays = tuple(np.ascontiguousarray(x, dtype=dt) for x, dt in (
             (tables.cell_index, np.int64), (tables.cell_frac, np.float32), (tables.grid.members, np.int64),
             (a, np.int64), (b, np.int64), (which, np.int64)))
-        got = (*(x.ctypes.data for x in arrays), arrays)
+        got = (*(_addr(x) for x in arrays), arrays)
         object.__setattr__(tables, "_native_search", got)
     return got
 
@@ -170,7 +171,7 @@ def _static(tables: Any) -> tuple:
                   np.ascontiguousarray(tables.centre if tables.centre is not None else np.zeros(3), dtype=np.float64),
                   np.array([tables.lag0, step, 1.0 / step, 1.0 / step ** 2, step ** 2,
                             float(tables.distance) if near else 0.0, tables.grid.fine.spacing]))
-        got = (int(near), *(a.ctypes.data for a in arrays), arrays)
+        got = (int(near), *(_addr(a) for a in arrays), arrays)
         object.__setattr__(tables, "_native", got)
     return got[:6]
 
