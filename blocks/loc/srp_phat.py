@@ -892,7 +892,11 @@ def search(r: np.ndarray, tables: SrpTables, candidates: int = 2, max_cells: int
         if bound is None:
             bound = _coarse_bounds(r, tables)
         cap = min(max_cells, n_cells)
-        if cap < n_cells:
+        if cap < n_cells and t == 1:
+            # one frame (live): the same selection on the row itself, without take_along_axis's index arrays
+            first = np.argpartition(-bound[0], cap - 1)[:cap]
+            order = first[np.argsort(-bound[0, first], kind="stable")][None]
+        elif cap < n_cells:
             order = np.argpartition(-bound, cap - 1, axis=1)[:, :cap]
             rank = np.argsort(-np.take_along_axis(bound, order, axis=1), axis=1, kind="stable")
             order = np.take_along_axis(order, rank, axis=1)
