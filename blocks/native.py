@@ -1,15 +1,15 @@
 """The block library's C kernels (``flowears.blocks._native``), loaded through ctypes.
 
 One shared library built by ``pip install -e .`` (setup.py) from ``blocks/_native.c``, ``blocks/loc/_refine.c``,
-``blocks/sep/_average.c``, ``blocks/sep/_gss.c``, ``blocks/sep/_postfilter.c``, ``blocks/track/_kalman.c`` and
-``blocks/dsp/_ola.c``; optional: without a compiler every block runs its numpy path, as it does with
-``FLOWEARS_NATIVE=0`` in the environment.  Each kernel reproduces a numpy function's operations in their order
-(built without fused multiply-adds, except where numpy's own loops fuse them: the complex products of
-``_gss.c``, checked at start-up), so both paths give the same bits; the tests compare them.  The one exception
-is the Kalman bank (``_kalman.c``), whose numpy code goes through BLAS and numpy's own log/exp/arccos: there the
-paths agree to 1e-12 a step (its module says more).  ctypes and not numba: importing numba and loading its
-cached code costs about 1 CPU-second in every process, half of what ManyEars C spends on a whole 10 s
-recording; this library loads in a millisecond.
+``blocks/sep/_average.c``, ``blocks/sep/_gss.c``, ``blocks/sep/_postfilter.c``, ``blocks/track/_kalman.c``,
+``blocks/dsp/_ola.c`` and ``blocks/noise/_noise.c``; optional: without a compiler every block runs its numpy path,
+as it does with ``FLOWEARS_NATIVE=0`` in the environment.  Each kernel reproduces a numpy function's operations in
+their order (built without fused multiply-adds, except where numpy's own loops fuse them: the complex products of
+``_gss.c``, checked at start-up), so both paths give the same bits; the tests compare them.  The one exception is
+the Kalman bank (``_kalman.c``), whose numpy code goes through BLAS and numpy's own log/exp/arccos: there the paths
+agree to 1e-12 a step (its module says more).  ctypes and not numba: importing numba and loading its cached code
+costs about 1 CPU-second in every process, half of what ManyEars C spends on a whole 10 s recording; this library
+loads in a millisecond.
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ SIGNATURES = {
     "flowears_gss_step": [_P, _P, _P, _P, _I, _I, _I, ctypes.c_double, ctypes.c_float, ctypes.c_float, ctypes.c_float,
                           ctypes.c_float, ctypes.c_float, ctypes.c_float, ctypes.c_int, ctypes.c_int, ctypes.c_int],
     "flowears_pf_recursion": [_P, _I, _I, _P, _P, _P, _P, _P, _P],
+    "flowears_mcra_frame": [_P, _I, _I, _P, _P, ctypes.c_int, _P],
+    "flowears_snr_weight_frame": [_P, _P, _I, _P, _P, ctypes.c_int, _P],
     "flowears_pf_smooth3": [_P, _I, _I, _P, _P],
     "flowears_pf_gain_arg": [_P, _P, _P, _P, _P, _P, _I, _I, _P, _P],
     "flowears_pf_log_gain": [_P, _P, _I, _I, _P, _I, _P, _P, _P],

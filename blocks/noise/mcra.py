@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from flowears.block import Block, RunContext, StreamMeta
+from flowears.blocks import native
+from flowears.blocks.native import address as _addr
 from flowears.params import Param
 from flowears.ports import In, Out, Power, Spectra
 
@@ -146,6 +148,8 @@ class McraEstimator:
         self._mins: np.ndarray | None = None     # (CHUNK, 2) + shape: S_min and S_tmp of each frame
         self._flags: np.ndarray | None = None
         self._pair: np.ndarray | None = None     # (2,) + shape: S_min, S_tmp (the attributes are its rows)
+        self._state: np.ndarray | None = None    # (5,) + shape: the one-frame kernel's S, S_min, S_tmp, P, noise
+        self._consts_for: tuple | None = None
 
     def process(self, power: np.ndarray) -> np.ndarray:
         """Noise estimates after each frame.
@@ -167,6 +171,8 @@ class McraEstimator:
         if y.shape[1:] != self.shape:
             raise ValueError(f"power frames must be {self.shape}, got {y.shape[1:]}")
         out = np.empty(y.shape, np.float32)
+        if t == 1 and self.frames > 0 and self.shape[-1] >= 2 and self._frame_compiled(y[0], out[0]):
+            return out
         # Chunks of a few frames, one after the other (the estimate does not depend on how frames are
         # grouped), so that the work arrays stay in the processor's cache between the steps.
         for lo in range(0, t, CHUNK):
@@ -214,6 +220,44 @@ class McraEstimator:
         self.s, self.s_min, self.s_tmp, self.p = s[-1].copy(), last[0], last[1], p[-1].copy()
         self._pair = last
         self.frames += t
+
+    def _frame_compiled(self, y: np.ndarray, out: np.ndarray) -> bool:
+        """One frame after the first through ``_noise.c`` (the same operations, the same bits), into ``out``;
+        False when the library is not available.  The state then lives in one ``(5,) + shape`` array whose rows
+        are the attributes (views), which the numpy path reads as it reads its own."""
+        lib = native.library()
+        if lib is None:
+            return False
+        st = self._state
+        if st is None:
+            st = self._state = np.empty((5,) + self.shape, np.float32)
+        views = (self.s, self.s_min, self.s_tmp, self.p, self.noise)
+        if any(v.base is not st for v in views):
+            for row, v in zip(st, views):
+                row[...] = v
+            self.s, self.s_min, self.s_tmp, self.p, self.noise = st
+            self._pair = None
+        n = self.frames
+        base = np.float32(min(self.alpha_d, n / (n + 1)))
+        consts = self._consts
+        consts[11], consts[12] = base, np.float32(1) - base
+        y = np.ascontiguousarray(y, dtype=np.float32)
+        native.check(lib.flowears_mcra_frame(_addr(y), int(np.prod(self.shape[:-1])), self.shape[-1], _addr(st),
+                                             _addr(consts), int(n % self.window == 0), _addr(out)))
+        self.frames += 1
+        return True
+
+    @property
+    def _consts(self) -> np.ndarray:
+        """The kernel's float32 constants, as numpy computes them from the parameters (base: per frame)."""
+        key = (self.alpha_s, self.alpha_p, self.delta)
+        if self._consts_for != key:
+            b = SMOOTHING
+            a_s, a_p = np.float32(self.alpha_s), np.float32(self.alpha_p)
+            self._consts_arr = np.array([b[0], b[1], b[2], b[1] + b[2], b[0] + b[1], a_s, 1 - a_s,
+                                         self.delta, a_p, np.float32(1) - a_p, FLOOR, 0, 0], np.float32)
+            self._consts_for = key
+        return self._consts_arr
 
     def _smooth_and_minima(self, sf: np.ndarray, s: np.ndarray, mins: np.ndarray) -> None:
         """Time smoothing ``S`` of ``sf`` into ``s``, and its running minima into ``mins`` (``S_min`` and

@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 
 from flowears.block import Block, RunContext
+from flowears.blocks import native
+from flowears.blocks.native import address as _addr
 from flowears.blocks.noise.mcra import power_spectra
 from flowears.params import Param
 from flowears.ports import In, Out, Power, Spectra, Weights
@@ -59,6 +61,7 @@ class SnrWeighting:
         """Eq 1: zero reverberation, zero previous weighted power."""
         self.reverb = np.zeros(self.shape, dtype=np.float32)
         self.prev = np.zeros(self.shape, dtype=np.float32)      # |zeta X|^2 of the previous frame
+        self._state: np.ndarray | None = None    # (2,) + shape: the one-frame kernel's reverb and prev (views)
 
     def process(self, power: np.ndarray, noise: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Weights of each frame.
@@ -86,6 +89,8 @@ class SnrWeighting:
         g, a = np.float32(self.gamma), np.float32(self.alpha_d)
         # (1 - gamma) / delta and 1 - alpha_d, both applied to the previous |zeta X|^2 in one call
         coef = np.array([(1 - self.gamma) / self.delta, 1 - self.alpha_d], np.float32)
+        if t == 1 and self._frame_compiled(x2[0], lam_s[0], out[0], g, coef, a):
+            return out
         coef = coef.reshape((2,) + (1,) * len(self.shape))
         # The same float32 operations as eqs 2-4 written out frame by frame, into buffers made once per call.
         rev, prev = self.reverb.copy(), self.prev.copy()
@@ -116,6 +121,27 @@ class SnrWeighting:
             prev *= x2[i]
         self.reverb, self.prev = rev, prev
         return out
+
+
+    def _frame_compiled(self, x2: np.ndarray, lam_s: np.ndarray, out: np.ndarray, g: np.float32,
+                        coef: np.ndarray, a: np.float32) -> bool:
+        """One frame through ``_noise.c`` (the same operations, the same bits), into ``out``; False when the
+        library is not available (or ``out`` is not contiguous)."""
+        lib = native.library()
+        if lib is None or not out.flags.c_contiguous:
+            return False
+        st = self._state
+        if st is None:
+            st = self._state = np.empty((2,) + self.shape, np.float32)
+        if self.reverb.base is not st or self.prev.base is not st:
+            st[0], st[1] = self.reverb, self.prev
+            self.reverb, self.prev = st
+        consts = np.array([g, coef[0], coef[1], a, EPS, TINY], np.float32)
+        x2 = np.ascontiguousarray(x2, dtype=np.float32)
+        lam_s = np.ascontiguousarray(lam_s, dtype=np.float32)
+        native.check(lib.flowears_snr_weight_frame(_addr(x2), _addr(lam_s), x2.size, _addr(st), _addr(consts),
+                                                   int(self.subtract), _addr(out)))
+        return True
 
 
 class SnrWeight(Block):
