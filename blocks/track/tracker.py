@@ -20,9 +20,10 @@ Ids start at 1 and are never reused within a run; a track keeps its slot for its
 
 Revival (``revive``): a confirmed track that is deleted is kept aside with its filter, which goes on
 predicting without observations, so that its uncertainty grows the way the motion model says a silent
-talker may move.  A new observation revives it when the deleted track's predicted density there is above
-the uniform density ``1 / 4 pi`` of a new talker anywhere: the new track starts from the old filter and
-takes back its id and its evidence at once (confirmation is for new talkers).  A talker who pauses keeps
+talker may move.  A new observation revives it when the deleted track's predicted density there (with a
+first observation's scatter, ``spawn_spread``) is above the uniform density ``1 / 4 pi`` of a new talker
+anywhere: the new track starts from the old filter, and once observed for a quarter of ``confirm_time`` takes
+back its id and its evidence (a revival not confirmed puts the deleted track back).  A talker who pauses keeps
 one id for as long as it can plausibly be where its track predicts; the deleted track does not appear on
 the output while it is away, and is forgotten when its density is below the uniform one everywhere, after
 ``revive_time``, or when more recently deleted tracks fill the slot count.
@@ -195,6 +196,9 @@ class TrackerCore:
         lifecycle, hypotheses, observability = self.lifecycle, self.hypotheses, self.observability
         revival, merge, handover, bank, dt = self.revival, self.merge, self.handover, self.bank, self.dt
         self.confirm_frames = frames_for(lifecycle.confirm_time, dt)
+        # a revived track is confirmed in a quarter of the time a new one takes: the revival test already found a
+        # known talker likelier than a new one there
+        self.revive_confirm_frames = frames_for(lifecycle.confirm_time / 4, dt)
         self.probation_frames = frames_for(lifecycle.probation_time, dt)
         self.delete_frames = frames_for(lifecycle.delete_time, dt)
         self.delete_frames_max = max(self.delete_frames, frames_for(lifecycle.delete_time_max, dt))
@@ -327,10 +331,15 @@ class TrackerCore:
         confirmed = []
         for k in range(len(ids)):
             if ids[k] < 0:
-                # a revival is confirmed at once: the revival test found a known talker likelier than a new one
-                # there, and the tentative period is for new talkers (on the dev suite's 3-D arrays: IDF1
-                # 0.643 -> 0.662, detection 0.78 -> 0.82)
-                if seen[k] >= self.confirm_frames or self.revive[k] is not None:
+                # a revival is confirmed in a quarter of confirm_time (the revival test found a known talker
+                # likelier than a new one there). On the dev suite's 3-D arrays, at once against after
+                # confirm_time: IDF1 0.643 -> 0.662, detection 0.78 -> 0.82. Later, on all its scenes, after a
+                # frame, 1/4, 1/2, 3/4 and all of confirm_time: IDF1 0.43 for all (3-D arrays 0.69 up to 1/2,
+                # then 0.68), ghost time 3.91, 3.83, 3.70, 3.55, 3.40 s a scene, detection 0.50, 0.50, 0.49,
+                # 0.49, 0.48: the longest wait that costs no detection (1/2 also took the moving_b scene of
+                # tests/graphs from 0.96 to 0.949)
+                revived = self.revive[k] is not None and seen[k] >= self.revive_confirm_frames
+                if seen[k] >= self.confirm_frames or revived:
                     confirmed.append(k)
                     ghost = self.revive[k]
                     if ghost is None:
@@ -411,6 +420,10 @@ class TrackerCore:
                 if self.ids[k] >= 0:
                     self.ghosts.append(Ghost(self.ids[k], self.evident[k], self.frame, self.bank.snapshot(k),
                                              self.frame))
+                elif self.revive[k] is not None:
+                    # a revival that was not confirmed: the deleted track goes back to wait for its talker (a
+                    # stray potential near it must not make it forget the talker)
+                    self.ghosts.append(self.revive[k])
             self.ghosts.sort(key=lambda g: g.frame)
             # as many deleted talkers remembered as there are slots to track them: each costs a prediction a
             # frame while new tracks are sought, so a long run in a noisy room must not pile them up
