@@ -79,43 +79,43 @@ int flowears_mcra_frame(const float *y, int64_t rows, int64_t k, float *state, c
 /* x2, noise: (n,) this frame's power and stationary noise; state: (2, n) reverberation and previous |zeta X|^2,
  * updated; c: gamma, (1 - gamma) / delta, 1 - alpha_d, alpha_d, eps, tiny (float32); subtract: eq 3's
  * decision-directed form, else the paper's alpha_d |X|^2; out: (n,) zeta.  Returns 0. */
+/* eqs 2-4 over the frame; subtract is a constant where it is inlined (so that each loop has no branch) */
+static inline __attribute__((always_inline)) void snr_weight_loop(const float *restrict x2,
+                                                                  const float *restrict noise, int64_t n,
+                                                                  float *restrict rev, float *restrict prev,
+                                                                  const float *c, float *restrict out,
+                                                                  const int subtract)
+{
+    const float g = c[0], c0 = c[1], c1 = c[2], a = c[3], eps = c[4], tiny = c[5];
+    for (int64_t i = 0; i < n; i++) {
+        const float s0 = prev[i] * c0, s1 = prev[i] * c1;
+        const float r = rev[i] * g + s0;
+        rev[i] = r;
+        float den = r + noise[i];
+        float post;
+        if (subtract) {
+            const float d = x2[i] - den;
+            post = (d >= 0.0f || d != d) ? d : 0.0f;     /* np.maximum(d, 0): NaN stays NaN */
+            post *= a;
+        } else {
+            post = x2[i] * a;
+        }
+        const float num = s1 + post;
+        den += num;
+        den += eps;
+        float z = num / den;
+        z = z * (float)(z >= tiny);
+        out[i] = z;
+        prev[i] = (z * z) * x2[i];
+    }
+}
+
 int flowears_snr_weight_frame(const float *x2, const float *noise, int64_t n, float *state, const float *c,
                               int subtract, float *out)
 {
-    const float g = c[0], c0 = c[1], c1 = c[2], a = c[3], eps = c[4], tiny = c[5];
-    float *restrict rev = state, *restrict prev = state + n;
-    /* two loops without branches inside (the compiler vectorizes them) */
-    if (subtract) {
-        for (int64_t i = 0; i < n; i++) {
-            const float s0 = prev[i] * c0, s1 = prev[i] * c1;
-            const float r = rev[i] * g + s0;
-            rev[i] = r;
-            float den = r + noise[i];
-            const float d = x2[i] - den;
-            float post = (d >= 0.0f || d != d) ? d : 0.0f;     /* np.maximum(d, 0): NaN stays NaN */
-            post *= a;
-            const float num = s1 + post;
-            den += num;
-            den += eps;
-            float z = num / den;
-            z = z * (float)(z >= tiny);
-            out[i] = z;
-            prev[i] = (z * z) * x2[i];
-        }
-    } else {
-        for (int64_t i = 0; i < n; i++) {
-            const float s0 = prev[i] * c0, s1 = prev[i] * c1;
-            const float r = rev[i] * g + s0;
-            rev[i] = r;
-            float den = r + noise[i];
-            const float num = s1 + x2[i] * a;
-            den += num;
-            den += eps;
-            float z = num / den;
-            z = z * (float)(z >= tiny);
-            out[i] = z;
-            prev[i] = (z * z) * x2[i];
-        }
-    }
+    if (subtract)
+        snr_weight_loop(x2, noise, n, state, state + n, c, out, 1);
+    else
+        snr_weight_loop(x2, noise, n, state, state + n, c, out, 0);
     return 0;
 }
