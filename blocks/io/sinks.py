@@ -221,7 +221,8 @@ class SourceWavs(Block):
             self._written[sid] += gap
 
     def _close_idle(self) -> None:
-        for sid in [s for s, n in self._written.items() if s in self._files and self._end - n > self._idle]:
+        # over the open files only: every id ever seen would grow the work of each hop over a long run
+        for sid in [s for s in self._files if self._end - self._written[s] > self._idle]:
             self._files.pop(sid).close()
 
     def process(self, audio: np.ndarray, tracks: np.ndarray) -> dict:

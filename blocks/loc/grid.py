@@ -52,7 +52,8 @@ def _icosahedron() -> tuple[np.ndarray, np.ndarray]:
     return v / np.linalg.norm(v, axis=1, keepdims=True), f
 
 
-def _unique_rows(pairs: np.ndarray, n: int, inverse: bool = False):
+def _unique_rows(pairs: np.ndarray, n: int,
+                 inverse: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """``np.unique(pairs, axis=0)`` (and its inverse) for ``(E, 2)`` indices below ``n``, sorted the same way.
 
     As one integer key per row: several times quicker than numpy's row-wise unique, the grid being built at

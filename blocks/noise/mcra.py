@@ -242,7 +242,7 @@ class McraEstimator:
         consts = self._consts
         consts[11], consts[12] = base, np.float32(1) - base
         y = np.ascontiguousarray(y, dtype=np.float32)
-        native.check(lib.flowears_mcra_frame(_addr(y), int(np.prod(self.shape[:-1])), self.shape[-1], _addr(st),
+        native.check(lib.flowears_mcra_frame(_addr(y), st[0].size // self.shape[-1], self.shape[-1], _addr(st),
                                              _addr(consts), int(n % self.window == 0), _addr(out)))
         self.frames += 1
         return True
