@@ -35,6 +35,7 @@ blocks:
              f_high: "${f_high}", f_high_aperture: 3300, diffuse: true}
   track:    {type: track.Kalman, confirm_time: 0.1, delete_time: 0.35, delete_time_max: 0.5, new_min_separation: 25,
              slots: 12, still_motion: [0.5, 0.005], handover_separation: 25}   # or track.ParticleFilter
+  preroll:  {type: sep.Preroll, time: 0.3}
   sep:      {type: sep.Gss, source_distance: "${source_distance}"}
   post:     {type: sep.PostFilter}
   sep_wave: {type: dsp.SourceIstft}
@@ -58,21 +59,23 @@ connect:
   - loc -> track
   - loc -> potentials
   - track -> tracks
-  - stft -> sep.spectra
-  - track -> sep.tracks
+  - stft -> preroll.spectra
+  - track -> preroll.tracks
+  - preroll.delayed -> sep.spectra
+  - preroll.prerolled -> sep.tracks
   - sep -> post.separated
-  - track -> post.tracks
+  - preroll.prerolled -> post.tracks
   - noise -> post.noise
   - sep -> sep_wave -> separated.audio
   - post -> post_wave -> postfiltered.audio
-  - track -> separated.tracks
-  - track -> postfiltered.tracks
+  - preroll.prerolled -> separated.tracks
+  - preroll.prerolled -> postfiltered.tracks
   # ROS: tracks, per-source audio, each stamped from the source's stamps
   - track -> ros_tracks.tracks
   - src.stamps -> ros_tracks.stamps
   - sep_wave -> ros_separated.audio
-  - track -> ros_separated.tracks
+  - preroll.prerolled -> ros_separated.tracks
   - src.stamps -> ros_separated.stamps
   - post_wave -> ros_postfiltered.audio
-  - track -> ros_postfiltered.tracks
+  - preroll.prerolled -> ros_postfiltered.tracks
   - src.stamps -> ros_postfiltered.stamps

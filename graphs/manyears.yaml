@@ -62,6 +62,14 @@ blocks:
   # track.ParticleFilter accepts and ignores them (`flowears blocks track.ParticleFilter` says why).
   track:    {type: track.Kalman, confirm_time: 0.1, delete_time: 0.35, delete_time_max: 0.5, new_min_separation: 25,
              slots: 12, still_motion: [0.5, 0.005], handover_separation: 25}   # or track.ParticleFilter
+  # preroll 0.3 s: the separation chain runs 0.3 s late so that each source's audio starts up to 0.3 s before its
+  # track does. A tracker shows a talker only after hearing it for a while (0.26 s on average on the dev suite's
+  # 3-D arrays), and the start of a sentence is what a listener and a recognizer need most; with oracle tracks
+  # 0.25 s late at each onset the separated STOI gain falls from +0.13 to +0.06. The tracks on the output are
+  # not delayed. Chosen on the dev suite (all 100 scenes, full runs) for pre-rolls 0, 0.2, 0.3, 0.4, 0.5 s:
+  # STOI gain over the reference microphone -0.064, -0.023, -0.015, -0.006, -0.003; SDR gain -2.25, -1.90,
+  # -1.80, -1.83, -2.00 dB: 0.3 s has the best SDR and a STOI within 0.012 of the longest, at less latency.
+  preroll:  {type: sep.Preroll, time: 0.3}
   # the separator steers with the localizer's model (blocks/geometry.py): spherical waves from source_distance
   # metres from the microphones' centroid; or sep.Mvdr, sep.DelayAndSum (same lines). docs/blocks/separation.md.
   sep:      {type: sep.Gss, source_distance: "${source_distance}"}
@@ -86,12 +94,14 @@ connect:
   - loc -> potentials
   - track -> tracks
   # separation and post-filter, per tracked source
-  - stft -> sep.spectra
-  - track -> sep.tracks
+  - stft -> preroll.spectra
+  - track -> preroll.tracks
+  - preroll.delayed -> sep.spectra
+  - preroll.prerolled -> sep.tracks
   - sep -> post.separated
-  - track -> post.tracks
+  - preroll.prerolled -> post.tracks
   - noise -> post.noise          # the microphones' noise starts each new source's noise estimate
   - sep -> sep_wave -> separated.audio
   - post -> post_wave -> postfiltered.audio
-  - track -> separated.tracks
-  - track -> postfiltered.tracks
+  - preroll.prerolled -> separated.tracks
+  - preroll.prerolled -> postfiltered.tracks

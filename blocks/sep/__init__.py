@@ -1,4 +1,5 @@
-"""Separation of the tracked sources: geometric source separation, MVDR/LCMV, delay-and-sum, and the post-filter."""
+"""Separation of the tracked sources: geometric source separation, MVDR/LCMV, delay-and-sum, the post-filter, and
+the pre-roll that starts each source's audio before its track."""
 
 from flowears.lazy import lazy_attributes
 
@@ -8,6 +9,7 @@ _WHERE = {
     "Mvdr": "mvdr",
     "DelayAndSum": "delay_and_sum",
     "PostFilter": "postfilter",
+    "Preroll": "preroll",
 }
 __getattr__ = lazy_attributes("flowears.blocks.sep", _WHERE)
 
