@@ -12,6 +12,7 @@ Usage::
 
     python benchmarks/oracle_separation.py scenes/dev --only cube8,manyears_robot8
     python benchmarks/oracle_separation.py scenes/dev --only cube8,manyears_robot8 --onset-delay 0.1 0.25
+    python benchmarks/oracle_separation.py scenes/dev --only cube8 --set preroll.time=0     # without the pre-roll
     python benchmarks/oracle_separation.py scenes/dev --jitter 2 --workers 2 -o out/oracle
 
 ``SUITE`` is a folder written by ``flowears simulate --suite`` (its ``suite.json`` lists the scenes). One row
@@ -113,13 +114,13 @@ def oracle_graph(graph: Path, folder: Path) -> Path:
     return out
 
 
-def run_one(job: tuple[str, str, str, dict, str]) -> dict:
-    graph, scene, array, args, out = job
+def run_one(job: tuple[str, str, str, dict, dict, str]) -> dict:
+    graph, scene, array, args, sets, out = job
     from flowears import api
     from flowears.evaluate.core import evaluate
 
     api.run(graph, args={"input": str(Path(scene) / "mixture.wav"), "array": array,
-                         "truth": str(Path(scene) / "truth.json"), **args}, output_dir=out, processes=1)
+                         "truth": str(Path(scene) / "truth.json"), **args}, sets=sets, output_dir=out, processes=1)
     return evaluate(out, Path(scene) / "truth.json")["summary"]
 
 
@@ -131,9 +132,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--onset-delay", type=float, nargs="*", default=[], help="variants: tracks late at onsets, s")
     ap.add_argument("--jitter", type=float, nargs="*", default=[], help="variants: direction error, deg")
     ap.add_argument("--always", action="store_true", help="also the variant tracked for the whole scene")
+    ap.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
+                    help="override a block parameter of the graph, e.g. --set preroll.time=0")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("-o", "--out", type=Path, default=None, help="keep the runs here (default: a temporary folder)")
     ns = ap.parse_args(argv)
+    import yaml
+
+    sets = {}
+    for item in ns.set:
+        key, eq, value = item.partition("=")
+        if not eq or "." not in key:
+            raise SystemExit(f"--set {item!r}: write BLOCK.PARAM=VALUE")
+        sets[key] = yaml.safe_load(value)
     index = json.loads((ns.suite / "suite.json").read_text())
     only = {a for a in ns.only.split(",") if a}
     scenes = [e for e in index["scenes"] if not only or e["array"] in only]
@@ -152,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         for v, (_, args) in enumerate(variants):
             for e in scenes:
                 array = str(ROOT / "hardware" / "arrays" / f"{e['array']}.yaml")
-                jobs.append((str(graph), str(ns.suite / e["folder"]), array, args, str(out / f"v{v}" / e["id"])))
+                jobs.append((str(graph), str(ns.suite / e["folder"]), array, args, sets, str(out / f"v{v}" / e["id"])))
         with ProcessPoolExecutor(ns.workers) as pool:
             summaries = list(pool.map(run_one, jobs))
     print(f"{len(scenes)} scenes of {ns.suite}; means over them")

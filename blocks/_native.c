@@ -1,5 +1,6 @@
-/* flowears.blocks._native: the block library's C kernels (blocks/loc/_refine.c, blocks/sep/_average.c,
- * blocks/sep/_gss.c, blocks/sep/_postfilter.c, blocks/track/_kalman.c, blocks/dsp/_ola.c), one shared library
+/* flowears.blocks._native: the block library's C kernels (blocks/loc/_refine.c, blocks/loc/_front.c,
+ * blocks/sep/_average.c, blocks/sep/_gss.c, blocks/sep/_postfilter.c, blocks/track/_kalman.c, blocks/dsp/_ola.c,
+ * blocks/noise/_noise.c), one shared library
  * that setuptools builds as an extension module.  Python reaches the kernels through ctypes (blocks/native.py);
  * this module itself exports one function, address(), the data pointer of a C-contiguous buffer (a numpy array)
  * for those calls: a twentieth of the time of numpy's ``a.ctypes.data``, which builds a helper object each time.

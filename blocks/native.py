@@ -1,8 +1,8 @@
 """The block library's C kernels (``flowears.blocks._native``), loaded through ctypes.
 
 One shared library built by ``pip install -e .`` (setup.py) from ``blocks/_native.c``, ``blocks/loc/_refine.c``,
-``blocks/sep/_average.c``, ``blocks/sep/_gss.c``, ``blocks/sep/_postfilter.c``, ``blocks/track/_kalman.c``,
-``blocks/dsp/_ola.c`` and ``blocks/noise/_noise.c``; optional: without a compiler every block runs its numpy path,
+``blocks/loc/_front.c``, ``blocks/sep/_average.c``, ``blocks/sep/_gss.c``, ``blocks/sep/_postfilter.c``,
+``blocks/track/_kalman.c``, ``blocks/dsp/_ola.c`` and ``blocks/noise/_noise.c``; optional: without a compiler every block runs its numpy path,
 as it does with ``FLOWEARS_NATIVE=0`` in the environment.  Each kernel reproduces a numpy function's operations in
 their order (built without fused multiply-adds, except where numpy's own loops fuse them: the complex products of
 ``_gss.c``, checked at start-up), so both paths give the same bits; the tests compare them.  The one exception is
@@ -29,6 +29,8 @@ SIGNATURES = {
     "flowears_fine_search": [_P, _I, _I, _I, _P, _I, _P, _I, _I, _P, _P, _P, _I, _P],
     "flowears_coarse_bounds": [_P, _I, _I, _I, _I, _P, _P, _I, _P, _I, _P],
     "flowears_clean": [_P, _P, _P, _P, _P, _P, _P, _P, _I, _I, _I, ctypes.c_float],
+    "flowears_srp_front": [_P, _P, _I, _I, _I, _I, _I, _P, _I, ctypes.c_float, _P, ctypes.c_float, ctypes.c_float, _P,
+                           ctypes.c_float, _P],
     "flowears_symmetric_average": [_P, _I, _I, _P, _I, _P],
     "flowears_gss_adapt": [_P, _P, _P, _P, _P, _I, _I, _I, ctypes.c_double, ctypes.c_float, ctypes.c_float,
                            ctypes.c_float, ctypes.c_int],

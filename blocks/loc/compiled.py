@@ -140,6 +140,58 @@ def clean(cross: np.ndarray, cm: np.ndarray, sm: np.ndarray, weight_mean: tuple[
     return True
 
 
+def front(spectra: np.ndarray, weights: np.ndarray | None, tables: Any, smoother: Any, diffuse: np.ndarray | None,
+          eps: float, eps_diffuse: float) -> np.ndarray | None:
+    """The front of :func:`srp_phat.srp_phat` compiled, frame by frame: :func:`srp_phat.weighted_phat`,
+    :func:`srp_phat.cross_spectra`, ``smoother.process`` (its state updated) and :func:`diffuse.remove_diffuse`.
+
+    Parameters
+    ----------
+    spectra : numpy.ndarray
+        ``(T, M, K)`` complex64.
+    weights : numpy.ndarray or None
+        ``(T, M, K)`` float32 SNR weights, or None (plain PHAT).
+    smoother : CrossSpectrumSmoother or None
+    diffuse : numpy.ndarray or None
+        ``(P, 1, Kb)`` diffuse coherence, or None.
+    eps, eps_diffuse : float
+        :data:`srp_phat.EPS` and :data:`diffuse.EPS`.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        ``(3, P, T, Kb)`` float32 cross-spectra as :func:`srp_phat.cross_spectra` gives them after the smoothing
+        and the diffuse removal; None (nothing done) when the kernel is not available or the inputs are not of
+        its types (complex64 spectra, float32 weights, a band of consecutive bins): the caller runs numpy's.
+    """
+    lib = library()
+    bins = tables.bins
+    b0, kb = int(bins[0]), int(bins.size)
+    if (lib is None or spectra.dtype != np.complex64 or not spectra.flags.c_contiguous or kb != bins[-1] - b0 + 1
+            or (weights is not None and (weights.dtype != np.float32 or not weights.flags.c_contiguous
+                                         or weights.shape != spectra.shape))):
+        return None
+    t, m, k = spectra.shape
+    p = tables.pairs.shape[0]
+    cross = np.empty((3, p, t, kb), dtype=np.float32)
+    if not t:
+        return cross
+    state, a, b = 0, 0.0, 0.0
+    if smoother is not None and smoother.alpha:
+        if not smoother.state.flags.c_contiguous or smoother.state.dtype != np.float32:
+            smoother.state = np.ascontiguousarray(smoother.state, dtype=np.float32)
+        state, a, b = _addr(smoother.state), float(np.float32(smoother.alpha)), float(np.float32(1.0 - smoother.alpha))
+    gamma = 0
+    if diffuse is not None:   # (P, 1, Kb), made once per run: contiguous already, so no copy
+        diffuse = np.ascontiguousarray(diffuse, dtype=np.float32)
+        gamma = _addr(diffuse)
+    pairs = _static(tables)[2]
+    _check(lib.flowears_srp_front(_addr(spectra), 0 if weights is None else _addr(weights), t, m, k, b0, kb, pairs, p,
+                                  float(np.float32(eps)), state, a, b, gamma, float(np.float32(eps_diffuse)),
+                                  _addr(cross)))
+    return cross
+
+
 def _search_static(tables: Any) -> tuple:
     """Addresses of the search's tables, contiguous and of the kernels' types (cached on the tables): the cells'
     members' lag indices and fractions, the members, and the coarse windows (a, b, which)."""
@@ -176,4 +228,4 @@ def _static(tables: Any) -> tuple:
     return got[:6]
 
 
-__all__ = ["refine", "coarse_bounds", "fine_search", "clean", "available", "MAX_PAIRS"]
+__all__ = ["refine", "coarse_bounds", "fine_search", "clean", "front", "available", "MAX_PAIRS"]

@@ -50,6 +50,7 @@ from flowears.params import Param
 from . import compiled
 from .base import Localizer
 from .checks import array_for_run
+from .diffuse import EPS as DIFFUSE_EPS
 from .diffuse import diffuse_coherence, remove_diffuse
 from .grid import Hierarchy, dot3, hierarchy, icosphere, tangent_basis
 from .groups import DEFAULT_PROBABILITIES, Band, Detection, SearchGrid
@@ -1051,6 +1052,12 @@ def probabilities(energy: np.ndarray, e_t: float, later: tuple[float, ...] = DEF
         Probabilities of q = 1, 2, ...; beyond them 0.01.
     """
     t, q = energy.shape
+    if t == 1:   # one frame (live): the same float64 operations on Python floats, without the array calls
+        v = max(float(energy[0, 0]), 0.0) / e_t
+        floor = max(v, 1e-12)
+        p0 = v * v / 2 if v <= 1 else 1 - 0.5 / (floor * floor)
+        row = [p0] + [later[j - 1] if j - 1 < len(later) else LATER_PROBABILITY for j in range(1, q)]
+        return np.array([row], dtype=np.float32)
     v = np.maximum(energy[:, 0].astype(np.float64), 0.0) / e_t
     p0 = np.where(v <= 1, v * v / 2, 1 - 0.5 / np.maximum(v, 1e-12) ** 2)
     out = np.empty((t, q), dtype=np.float32)
@@ -1108,12 +1115,16 @@ def srp_phat(spectra: np.ndarray, weights: np.ndarray | None, tables: SrpTables,
     out = np.zeros((t, count, 5), dtype=np.float32)
     if t == 0:
         return out
-    y = weighted_phat(spectra, weights, tables.bins)
-    cross = cross_spectra(y, tables)
-    if smoother is not None:
-        smoother.process(cross)
-    if diffuse is not None:
-        remove_diffuse(cross, diffuse)
+    # few frames (live): the whitening, the pair products, the smoothing and the diffuse removal in one C call
+    cross = (compiled.front(spectra, weights, tables, smoother, diffuse, EPS, DIFFUSE_EPS)
+             if t <= FEW_FRAMES and removal == "clean" else None)
+    if cross is None:
+        y = weighted_phat(spectra, weights, tables.bins)
+        cross = cross_spectra(y, tables)
+        if smoother is not None:
+            smoother.process(cross)
+        if diffuse is not None:
+            remove_diffuse(cross, diffuse)
     weight_mean = mean_weights(cross[2]) if removal == "clean" and count > 1 else None
     relax = reestimate > 0 and removal == "clean" and count > 1 and reestimate_sources > 0
     original = cross[:2].copy() if relax else None

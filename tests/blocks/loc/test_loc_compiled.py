@@ -111,3 +111,33 @@ def test_large_arrays_fall_back_to_numpy() -> None:
     assert compiled.refine(r, np.array([[1.0, 0.0, 0.0]]), tables) is None
     assert compiled.fine_search(r, tables, np.zeros((1, 162), np.float32), np.zeros((1, 4), np.int64), 2) is None
     assert compiled.coarse_bounds(r, tables) is None
+
+
+@pytest.mark.parametrize("name,fs,n,distance", CASES)
+@pytest.mark.parametrize("smoothing,diffuse", [(0.0, False), (0.9, False), (0.9, True), (0.0, True)])
+def test_front_bits_equal_numpy(name: str, fs: int, n: int, distance: float | None, smoothing: float,
+                                diffuse: bool) -> None:
+    """Whitening, weighting, pair products, smoothing and diffuse removal: the kernel's frames are numpy's."""
+    from flowears.blocks.loc.diffuse import EPS as DIFFUSE_EPS
+    from flowears.blocks.loc.diffuse import diffuse_coherence, remove_diffuse
+
+    pos = positions(name)
+    tables = sp.make_tables(pos, fs, n, Band(f_high=6000), SearchGrid(), NearField(source_distance=distance))
+    x, w = frames(pos, fs, n, 12, 4)
+    w[0, 0, :40] = 0.0                               # weights that count for nothing, and a NaN spectrum bin
+    w[1, 1, 5] = 5e-7
+    x[2, 3, int(tables.bins[3])] = np.nan
+    gamma = diffuse_coherence(tables.pair_vectors, tables.omega) if diffuse else None
+    p, kb = tables.pairs.shape[0], tables.bins.size
+    ref_s, ker_s = (sp.CrossSpectrumSmoother(p, kb, smoothing) for _ in range(2))
+    for weights in (w, None):
+        for f in range(x.shape[0]):
+            want = sp.cross_spectra(sp.weighted_phat(x[f:f + 1], None if weights is None else weights[f:f + 1],
+                                                     tables.bins), tables)
+            ref_s.process(want)
+            if gamma is not None:
+                remove_diffuse(want, gamma)
+            got = compiled.front(x[f:f + 1], None if weights is None else weights[f:f + 1], tables, ker_s, gamma,
+                                 sp.EPS, DIFFUSE_EPS)
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(ker_s.state, ref_s.state)

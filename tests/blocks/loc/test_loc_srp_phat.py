@@ -229,6 +229,18 @@ def test_probabilities_follow_eq_6():
     np.testing.assert_allclose(p[0, 1:], [0.3, 0.16, 0.03, 0.01], atol=1e-7)
 
 
+def test_probabilities_of_one_frame_are_the_rows_of_many():
+    # a frame alone takes a scalar path (live runs): it must give the bits of the array path
+    rng = np.random.default_rng(0)
+    e = (rng.random((500, 4)) * 0.004).astype(np.float32)
+    e[::7, 0] = 0
+    e[3, 0], e[5, 0], e[9, 0] = -1, 0.0015, 1e-20
+    for e_t in (0.0015, 0.1):
+        whole = sp.probabilities(e, e_t)
+        rows = np.concatenate([sp.probabilities(e[i:i + 1], e_t) for i in range(len(e))])
+        assert np.array_equal(whole, rows)
+
+
 def test_block_batches_give_bit_identical_results():
     rng = np.random.default_rng(3)
     arr = MicArray.from_param("manyears_robot8")

@@ -88,3 +88,21 @@ def test_preroll_tracks_on_its_own():
     tracks = tracks_of(8, [(0, 9, 5, 8)])
     assert ids(preroll_tracks(tracks, 4, 4), 0) == [-1, 9, 9, 9]
     assert ids(preroll_tracks(tracks, 4, 1), 0) == [-1, -1, -1, -1]
+
+
+def test_batches_of_changing_sizes_in_one_run():
+    # a live run mixes one-frame calls with longer ones (the drain at the end): the state carries across
+    tracks = tracks_of(80, [(0, 1, 3, 12), (1, 2, 8, 9), (1, 4, 11, 40), (2, 6, 20, 23), (2, 6, 25, 70)])
+    whole = run(tracks)
+    block = Preroll(time=LOOK / 100)
+    block.start(type("Ctx", (), {"meta": META})())
+    spectra = whole["spectra"]
+    got_s, got_t, at = [], [], 0
+    for size in [1, 1, 2, 1, 7, 1, 1, 3, 1, 6, 1, 1, 1, 5, 1, 30] + [1] * 17:
+        part = block.process(spectra[at:at + size], tracks[at:at + size])
+        got_s.append(part["delayed"])
+        got_t.append(part["prerolled"])
+        at += size
+    assert at == 80
+    assert np.array_equal(np.concatenate(got_s), whole["delayed"])
+    assert np.array_equal(np.concatenate(got_t), whole["prerolled"])
