@@ -2,14 +2,14 @@
 
 One shared library built by ``pip install -e .`` (setup.py) from ``blocks/_native.c``, ``blocks/loc/_refine.c``,
 ``blocks/loc/_front.c``, ``blocks/sep/_average.c``, ``blocks/sep/_gss.c``, ``blocks/sep/_postfilter.c``,
-``blocks/track/_kalman.c``, ``blocks/dsp/_ola.c`` and ``blocks/noise/_noise.c``; optional: without a compiler every block runs its numpy path,
-as it does with ``FLOWEARS_NATIVE=0`` in the environment.  Each kernel reproduces a numpy function's operations in
-their order (built without fused multiply-adds, except where numpy's own loops fuse them: the complex products of
-``_gss.c``, checked at start-up), so both paths give the same bits; the tests compare them.  The one exception is
-the Kalman bank (``_kalman.c``), whose numpy code goes through BLAS and numpy's own log/exp/arccos: there the paths
-agree to 1e-12 a step (its module says more).  ctypes and not numba: importing numba and loading its cached code
-costs about 1 CPU-second in every process, half of what ManyEars C spends on a whole 10 s recording; this library
-loads in a millisecond.
+``blocks/track/_kalman.c``, ``blocks/dsp/_ola.c`` and ``blocks/noise/_noise.c``; optional: without a compiler
+every block runs its numpy path, as it does with ``FLOWEARS_NATIVE=0`` in the environment.  Each kernel
+reproduces a numpy function's operations in their order (built without fused multiply-adds, except where numpy's
+own loops fuse them: the complex products of ``_gss.c``, checked at start-up), so both paths give the same bits;
+the tests compare them.  The one exception is the Kalman bank (``_kalman.c``), whose numpy code goes through BLAS
+and numpy's own log/exp/arccos: there the paths agree to 1e-12 a step (its module says more).  ctypes and not
+numba: importing numba and loading its cached code costs about 1 CPU-second in every process, half of what
+ManyEars C spends on a whole 10 s recording; this library loads in a millisecond.
 """
 
 from __future__ import annotations
