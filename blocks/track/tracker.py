@@ -18,15 +18,16 @@ track is deleted after ``delete_time`` seconds without evidence; the allowance g
 track outlives the pauses between sentences while a short-lived track on a reflection goes quickly.
 Ids start at 1 and are never reused within a run; a track keeps its slot for its whole life.
 
-Revival (``revive``): a confirmed track that is deleted is kept aside with its filter, which goes on
-predicting without observations, so that its uncertainty grows the way the motion model says a silent
-talker may move.  A new observation revives it when the deleted track's predicted density there (with a
-first observation's scatter, ``spawn_spread``) is above the uniform density ``1 / 4 pi`` of a new talker
-anywhere: the new track starts from the old filter, and once observed for a quarter of ``confirm_time`` takes
-back its id and its evidence (a revival not confirmed puts the deleted track back).  A talker who pauses keeps
-one id for as long as it can plausibly be where its track predicts; the deleted track does not appear on
-the output while it is away, and is forgotten when its density is below the uniform one everywhere, after
-``revive_time``, or when more recently deleted tracks fill the slot count.
+Revival (``revive``): a confirmed track that is deleted is kept aside with its filter as it was when its
+evidence last stopped (while quiet, a track follows weak potentials, reflections and noise, away from where
+its talker was), which goes on predicting without observations from then, so that its uncertainty grows the
+way the motion model says a silent talker may move.  A new observation revives it when the deleted track's
+predicted density there (with a first observation's scatter, ``spawn_spread``) is above the uniform density
+``1 / 4 pi`` of a new talker anywhere: the new track starts from the old filter, and once observed for a
+quarter of ``confirm_time`` takes back its id and its evidence (a revival not confirmed puts the deleted track
+back).  A talker who pauses keeps one id for as long as it can plausibly be where its track predicts; the
+deleted track does not appear on the output while it is away, and is forgotten when its density is below the
+uniform one everywhere, after ``revive_time``, or when more recently deleted tracks fill the slot count.
 
 Merge (``merge``): two confirmed tracks whose states (direction and velocity) differ by less than their
 uncertainty allows (a 99 % chi-square test on the 6-D difference with the sum of their covariances) are
@@ -175,6 +176,9 @@ class TrackerCore:
         self.evident: list[int] = []     # frames of evidence (sum_q P_s(q) P_q >= evidence_level)
         self.quiet: list[int] = []       # consecutive frames without evidence
         self.revive: list[Ghost | None] = []   # the deleted track a tentative one would revive
+        # each track's filter as it was when its evidence last stopped (frame, snapshot), for revival: what it
+        # becomes while quiet follows weak potentials (reflections, noise) and is not where its talker was
+        self.anchor: list[tuple[int, object] | None] = []
         # diagnostics of the last frame
         self.last_p_pair = np.zeros((0, 0))
         self.last_p_h2 = np.zeros(0)
@@ -295,6 +299,8 @@ class TrackerCore:
                 p_seen_arr = np.zeros(n)
                 evidence = [0.0] * n
             self.last_p_pair, self.last_p_h2 = p_pair, p_h2
+            if self.revive_frames:
+                self._anchor(evidence)
             self.bank.update(obs, p_pair.T, p_seen_arr)
             p_seen = p_seen_arr.tolist()
             pb, pm = self._p_b, self._p_m
@@ -371,6 +377,14 @@ class TrackerCore:
         if any(drop):
             self._keep([not d for d in drop], merged)
 
+    def _anchor(self, evidence: list[float]) -> None:
+        """Keep the predicted filter of each confirmed track whose evidence stops this frame (before the frame's
+        update): the state a deleted track is remembered by."""
+        level = self._evidence_level
+        for k, (e, q) in enumerate(zip(evidence, self.quiet)):
+            if e < level and q == 0 and self.ids[k] >= 0:
+                self.anchor[k] = (self.frame, self.bank.snapshot(k))
+
     def _merged(self, drop: list[bool]) -> set[int]:
         """Mark for deletion the confirmed tracks that duplicate another; their indices.
 
@@ -418,8 +432,10 @@ class TrackerCore:
                 if kept or k in merged:        # a merged duplicate is not a talker that went quiet
                     continue
                 if self.ids[k] >= 0:
-                    self.ghosts.append(Ghost(self.ids[k], self.evident[k], self.frame, self.bank.snapshot(k),
-                                             self.frame))
+                    # remembered as it was when its talker went quiet, predicted from then on (not where the
+                    # quiet frames' weak potentials took it)
+                    at, state = self.anchor[k] or (self.frame, self.bank.snapshot(k))
+                    self.ghosts.append(Ghost(self.ids[k], self.evident[k], self.frame, state, at))
                 elif self.revive[k] is not None:
                     # a revival that was not confirmed: the deleted track goes back to wait for its talker (a
                     # stray potential near it must not make it forget the talker)
@@ -429,7 +445,8 @@ class TrackerCore:
             # frame while new tracks are sought, so a long run in a noisy room must not pile them up
             del self.ghosts[:-self.slots]
         self.bank.remove(np.array(keep, bool))
-        for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet", "revive"):
+        for name in ("slot", "ids", "p_exist", "p_seen", "a_post", "age", "seen", "evident", "quiet", "revive",
+                     "anchor"):
             setattr(self, name, [v for v, k in zip(getattr(self, name), keep) if k])
 
     def _create(self, obs: np.ndarray, p_h2: np.ndarray) -> None:
@@ -450,6 +467,7 @@ class TrackerCore:
                 self.ghosts.remove(ghost)
                 self.bank.restore(ghost.filter, 0)
             self.revive.append(ghost)
+            self.anchor.append(None)
             p = float(p_h2[q])
             self.slot.append(free)
             self.ids.append(-1)

@@ -195,3 +195,18 @@ def test_deleted_tracks_remembered_are_at_most_the_slot_count():
         core.step(frame)
         counts.append(len(core.ghosts))
     assert max(counts) == 4 and counts[-1] <= 4
+
+
+@pytest.mark.parametrize("make", TRACKERS)
+@pytest.mark.parametrize("seed", [21, 3])
+def test_a_track_pulled_away_while_quiet_is_remembered_where_its_talker_was(make, seed):
+    # In the first 0.6 s of the pause a weak peak (a later potential: a reflection, noise) drifts from the
+    # talker to 40 degrees away; the quiet track follows it before it is deleted. It is remembered as it was when
+    # its evidence stopped, so the talker heard again where it was gets its id back (before: a new id, for both
+    # Kalman filters).
+    truth, pot = _talk_pause_talk(2.5, seed=seed)
+    talk, drift = int(2.0 / FRAME_DT), int(0.6 / FRAME_DT)
+    for i in range(drift):
+        pot[talk + i, 1, :3] = sy.direction(30.0 + 40.0 * (i + 1) / drift, 10.0)
+    before, after = _ids_before_after(run(make(), pot), truth)
+    assert before >= 1 and before == after, (before, after)
