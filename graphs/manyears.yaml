@@ -76,9 +76,9 @@ blocks:
   post:     {type: sep.PostFilter}
   sep_wave: {type: dsp.SourceIstft}
   post_wave: {type: dsp.SourceIstft}
-  # Which to use: separated/ for speech recognition, postfiltered/ for listening. The post-filter removes noise
-  # a listener hears but does not measurably help pocketsphinx: WER 0.64 separated against 0.66 post-filtered
-  # on 36 dev scenes, 0.68 against 0.65 on 36 test scenes (docs/manyears.md, "Outputs").
+  # Which to use: postfiltered/, for speech recognition as for listening. With the pre-roll, pocketsphinx's WER
+  # is 0.526 post-filtered against 0.551 separated over 94 dev scenes (-0.025 +- 0.014), 0.612 against 0.634
+  # over 98 test scenes; without it the two were alike (0.589 and 0.592 on dev). docs/manyears.md, "Outputs".
   separated:    {type: io.SourceWavs, dir: separated}
   postfiltered: {type: io.SourceWavs, dir: postfiltered}
   tracks:     {type: io.JsonlSink, path: tracks.jsonl}
