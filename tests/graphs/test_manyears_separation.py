@@ -43,3 +43,28 @@ def test_word_error_rate(static_metrics):
     shown = {k: s.get(k) for k in ("wer", "post_wer", "mixture_wer", "dry_wer")}
     assert measured, f"no separated output was scored: {shown}"
     assert min(measured) < 0.45, shown
+
+
+def test_each_sources_audio_starts_before_its_track(static_metrics):
+    # sep.Preroll: the separated audio of an id starts up to 0.3 s before its first line in tracks.jsonl, and
+    # the files stay aligned with the input (as long as the mixture)
+    import json
+
+    import soundfile as sf
+
+    run_dir = Path(static_metrics["run_dir"])
+    length = sf.info(Path(static_metrics["truth"]).parent / "mixture.wav").frames
+    first: dict[int, float] = {}
+    for line in (run_dir / "tracks.jsonl").read_text().splitlines():
+        frame = json.loads(line)
+        for src in frame["sources"]:
+            first.setdefault(src["id"], frame["t"])
+    checked = 0
+    for tid, t in first.items():
+        audio, rate = sf.read(run_dir / "separated" / f"source_{tid}.wav", dtype="float32")
+        assert audio.shape[0] == length
+        start = int((abs(audio) > 0).argmax()) / rate
+        if t > 0.5:          # room for the whole pre-roll before the track
+            assert t - 0.35 <= start <= t - 0.2, (tid, t, start)
+            checked += 1
+    assert checked, first
