@@ -1,4 +1,5 @@
-"""The grid search, off-grid refinement and source removal of :mod:`.srp_phat` in C (``_refine.c``), frame by frame.
+"""The grid search, off-grid refinement and source removal of :mod:`.srp_phat` in C (``_refine.c``), and the front
+of a few frames' search (whitening, pair products, smoothing, diffuse removal: ``_front.c``), frame by frame.
 
 At batch 1 (a live run) the numpy refinement is about 150 numpy calls on arrays of a few dozen values for
 each of the Q sources (60 % of the localizer's time), and the coarse bounds, the branch and bound over the
