@@ -382,6 +382,16 @@ class KalmanBank:
         roughly as a new one, not within the steady observation noise).
         """
         one = self._alone(snapshot, copy_arrays=False)      # read only
+        if self.imm:
+            # the two motion models' predictions, weighted by their probabilities: a walker who goes quiet is
+            # where the moving model says even while the still one dominates (one moment-matched Gaussian would
+            # keep the talker where it stopped, with the narrow spread of the still model)
+            means = one.xm[:, 0, :3]                                         # (2, 3)
+            cov = one.Pm[:, 0, :3, :3] + self._spawn_eye                     # (2, 3, 3)
+            log_mu = np.log(np.maximum(one.mu[0], 1e-300))[:, None]          # (2, 1)
+            at_obs = np.logaddexp.reduce(_log_density(means, cov, obs) + log_mu, axis=0)
+            peak = float(np.max(np.logaddexp.reduce(_log_density(means, cov, means) + log_mu, axis=0)))
+            return at_obs, peak
         cov = one.P[:, :3, :3] + self._spawn_eye
         at_obs = _log_density(one.x[:, :3], cov, obs)[0]
         basis = _tangent_basis(one.x[:, :3])[0]

@@ -7,7 +7,7 @@ import pytest
 
 from flowears.block import BlockError, StreamMeta
 from flowears.blocks.track import synthetic as sy
-from flowears.blocks.track.kalman import Kalman, KalmanBank
+from flowears.blocks.track.kalman import Kalman, KalmanBank, _log_density
 from flowears.blocks.track.synthetic import angle_deg, direction
 from flowears.testing import run_block
 
@@ -111,3 +111,22 @@ def test_a_source_that_starts_walking_after_standing_still_is_caught_up():
     assert err[start:].max() < 5.0                                    # measured 3.5 (one model: 2.5)
     assert np.median(err[-470:]) < 1.0                                # measured 0.65, as one model
     assert b.mu[0, 0] > 0.5
+
+
+def test_a_deleted_imm_tracks_density_is_the_mixture_of_its_two_models():
+    # revival: a quiet walker whose still model dominates is still likely where the moving model went
+    bank = KalmanBank(512 / 48000, still=(0.5, 0.005))
+    bank.spawn(direction(0.0))
+    snap = bank.snapshot(0)
+    snap["xm"][1, 0, :3] = direction(30.0)           # the moving model has walked 30 degrees on
+    snap["Pm"][1, 0, :3, :3] = np.eye(3) * math.radians(8.0) ** 2
+    snap["mu"][0] = (0.95, 0.05)
+    obs = np.array([direction(0.0), direction(30.0), direction(-30.0)])
+    got, peak = bank.log_density(snap, obs)
+    spread = bank._spawn_eye                          # a first observation's scatter (spawn_spread)
+    parts = [_log_density(snap["xm"][i, :, :3], snap["Pm"][i, :, :3, :3] + spread, obs)[0] + math.log(w)
+             for i, w in enumerate(snap["mu"][0])]
+    np.testing.assert_allclose(got, np.logaddexp(*parts))
+    # where the moving model went, the density beats a new talker's 1 / (4 pi); on the other side it does not
+    assert got[1] > -math.log(4 * math.pi) > got[2]
+    assert peak >= got.max() - 1e-9
