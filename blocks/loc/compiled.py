@@ -179,8 +179,7 @@ def front(spectra: np.ndarray, weights: np.ndarray | None, tables: Any, smoother
         return cross
     state, a, b = 0, 0.0, 0.0
     if smoother is not None and smoother.alpha:
-        if not smoother.state.flags.c_contiguous or smoother.state.dtype != np.float32:
-            smoother.state = np.ascontiguousarray(smoother.state, dtype=np.float32)
+        smoother.state = np.ascontiguousarray(smoother.state, dtype=np.float32)   # no copy: it always is
         state, a, b = _addr(smoother.state), float(np.float32(smoother.alpha)), float(np.float32(1.0 - smoother.alpha))
     gamma = 0
     if diffuse is not None:   # (P, 1, Kb), made once per run: contiguous already, so no copy

@@ -99,69 +99,61 @@ class Preroll(Block):
 
     def reset(self) -> None:
         self._spectra: np.ndarray | None = None    # (L, M, K) ring of the last L frames, not yet given out
-        self._head = 0                             # where the oldest of them is
         self._tracks: np.ndarray | None = None     # (L, S, 5) ring of their tracks
-        self._thead = 0
+        self._head = 0                             # where the oldest of them is, in both rings
         self._held: deque[list[bool]] = deque()    # each held frame's occupied slots, oldest first
         self._count: list[int] = []                # per slot: held frames in which it is occupied
 
     def process(self, spectra: np.ndarray, tracks: np.ndarray) -> dict[str, np.ndarray]:
         look = self._lookahead
-        if not look:
-            return {"delayed": spectra, "prerolled": tracks}
         t = spectra.shape[0]
+        if not look or not t:
+            return {"delayed": spectra, "prerolled": tracks}
         if self._spectra is None:     # the stream starts with L frames of silence and no tracks
             self._spectra = np.zeros((look,) + spectra.shape[1:], dtype=spectra.dtype)
             self._tracks = np.full((look,) + tracks.shape[1:], -1.0)
             self._held = deque([[False] * tracks.shape[1]] * look)
             self._count = [0] * tracks.shape[1]
-        if t == 0:
-            return {"delayed": spectra, "prerolled": tracks}
-        out_tracks = self._one_track_frame(tracks) if t == 1 else self._track_frames(tracks)
-        ring, head = self._spectra, self._head
-        if t >= look:
-            out = np.concatenate([ring[head:], ring[:head], spectra[:t - look]])
-            ring[:] = spectra[t - look:]
-            self._head = 0
-        elif t == 1:                  # live: the oldest frame goes out, the new one takes its place
-            out = ring[head:head + 1].copy()
-            ring[head] = spectra[0]
-            self._head = (head + 1) % look
-        else:
-            at = (head + np.arange(t)) % look
-            out = ring[at]
-            ring[at] = spectra
-            self._head = (head + t) % look
-        return {"delayed": out, "prerolled": out_tracks}
+        # one frame (live): preroll_tracks only when the frame going out has an empty slot held later
+        window = None
+        if t > 1 or self._slide(tracks[0, :, 0].tolist()):
+            window = np.concatenate([self._in_order(self._tracks), tracks])
+        head = self._head
+        gone, self._head = _shift(self._tracks, tracks, head)
+        delayed, _ = _shift(self._spectra, spectra, head)
+        if t > 1:
+            occupied = self._in_order(self._tracks)[:, :, 0] >= 0
+            self._held = deque(occupied.tolist())
+            self._count = occupied.sum(axis=0).tolist()
+        return {"delayed": delayed, "prerolled": gone if window is None else preroll_tracks(window, t, look)}
 
-    def _held_in_order(self) -> np.ndarray:
-        ring, head = self._tracks, self._thead
+    def _in_order(self, ring: np.ndarray) -> np.ndarray:
+        head = self._head
         return np.concatenate([ring[head:], ring[:head]]) if head else ring
 
-    def _track_frames(self, tracks: np.ndarray) -> np.ndarray:
-        """:func:`preroll_tracks` on the held frames and ``tracks``; the last L frames are held after."""
-        t, look = tracks.shape[0], self._lookahead
-        every = np.concatenate([self._held_in_order(), tracks])
-        out = preroll_tracks(every, t, look)
-        self._tracks, self._thead = every[t:].copy(), 0
-        occupied = every[t:, :, 0] >= 0
-        self._held = deque(occupied.tolist())
-        self._count = occupied.sum(axis=0).tolist()
-        return out
-
-    def _one_track_frame(self, tracks: np.ndarray) -> np.ndarray:
-        """:meth:`_track_frames` for one frame (live), with :func:`preroll_tracks` only when a slot is to be
-        filled: the per-slot counts say whether an empty slot of the frame going out is held later."""
-        new = [i >= 0 for i in tracks[0, :, 0].tolist()]
+    def _slide(self, ids: list[float]) -> bool:
+        """Count one new frame's occupied slots in and the oldest's out; whether a slot empty in the oldest is
+        held in one of the frames after it (then :func:`preroll_tracks` has something to fill)."""
+        new = [i >= 0 for i in ids]
         old = self._held.popleft()
-        count = [c - o + n for c, o, n in zip(self._count, old, new)]
-        ring, head = self._tracks, self._thead
-        if any(c and not o for o, c in zip(old, count)):
-            out = preroll_tracks(np.concatenate([ring[head:], ring[:head], tracks]), 1, self._lookahead)
-        else:
-            out = ring[head:head + 1].copy()
-        ring[head] = tracks[0]
-        self._thead = (head + 1) % self._lookahead
+        self._count = [c - o + n for c, o, n in zip(self._count, old, new)]
         self._held.append(new)
-        self._count = count
-        return out
+        return any(c and not o for o, c in zip(old, self._count))
+
+
+def _shift(ring: np.ndarray, new: np.ndarray, head: int) -> tuple[np.ndarray, int]:
+    """Push ``new`` ``(T, ...)`` frames through a ring of L frames whose oldest is at ``head``: the T frames that
+    come out (the oldest held, then the first new ones when T > L) and the ring's new head."""
+    t, look = new.shape[0], ring.shape[0]
+    if t >= look:
+        out = np.concatenate([ring[head:], ring[:head], new[:t - look]])
+        ring[:] = new[t - look:]
+        return out, 0
+    if t == 1:                        # live: the oldest frame goes out, the new one takes its place
+        out = ring[head:head + 1].copy()
+        ring[head] = new[0]
+    else:
+        at = (head + np.arange(t)) % look
+        out = ring[at]
+        ring[at] = new
+    return out, (head + t) % look
